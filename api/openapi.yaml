@@ -37,7 +37,7 @@ paths:
                   status: {const: ok}
   /readyz:
     get:
-      summary: Ready to take streams and frames (worker pool up, not shutting down).
+      summary: Ready to take streams and frames (worker pool up, server.default_detector loaded, not shutting down).
       security: []
       responses:
         "200":
@@ -46,7 +46,7 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Ready"}
         "503":
-          description: Not ready (shutting down).
+          description: Not ready (the default detector is loading or failed to load, or shutting down).
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Ready"}
@@ -330,10 +330,19 @@ components:
             message: {type: string}
     Ready:
       type: object
-      required: [ready, phase, workers, streams]
+      required: [ready, default_detector, phase, workers, streams]
       additionalProperties: false
       properties:
         ready: {type: boolean}
+        default_detector:
+          type: object
+          required: [spec, status]
+          additionalProperties: false
+          properties:
+            spec: {type: string, description: "server.default_detector (\"\" = none)."}
+            status: {enum: [none, loading, ready, failed]}
+            classes: {type: array, items: {type: string}, description: "ready: the model's class names (empty for replay)."}
+            error: {type: string, description: "failed: why it cannot be loaded."}
         phase: {enum: [running, draining, closing]}
         workers: {type: integer, minimum: 0}
         streams: {type: integer, minimum: 0}

@@ -101,16 +101,20 @@ pub struct OnnxConfig {
     pub multi_label: bool,
 }
 
+/// The shared data and third-party models: `$UAVTRACK_SHARED`, else `../shared` of the source tree.
+pub fn shared_dir() -> std::path::PathBuf {
+    std::env::var_os("UAVTRACK_SHARED")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"))
+}
+
 impl OnnxConfig {
     /// Folders searched for `NAME.onnx`: `models_dir`, the source tree's `models/`, then each
     /// folder of the shared data's `models/` (`$UAVTRACK_SHARED`, else `../shared` of the
     /// source tree), where third-party models live.
     pub fn model_dirs(&self) -> Vec<std::path::PathBuf> {
         let mut dirs = self.card_dirs();
-        let shared = std::env::var_os("UAVTRACK_SHARED")
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"));
-        if let Ok(entries) = std::fs::read_dir(shared.join("models")) {
+        if let Ok(entries) = std::fs::read_dir(shared_dir().join("models")) {
             let mut subs: Vec<_> = entries
                 .flatten()
                 .map(|e| e.path())

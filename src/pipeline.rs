@@ -19,7 +19,12 @@ pub struct FrameResult {
     pub output: TrackerOutput,
     /// Detections the detector returned (before any tracker filtering).
     pub detections: usize,
+    /// The detector's resize/normalisation of the frame (part of its call, not of `detect_time`).
+    pub resize_time: Duration,
+    /// The rest of the detector's call: inference and decoding.
     pub detect_time: Duration,
+    /// Compute the detector spent, when it knows it.
+    pub gflops: Option<f64>,
     pub track_time: Duration,
 }
 
@@ -99,7 +104,9 @@ impl Pipeline {
             index: ctx.index,
             output,
             detections: detected.detections.len(),
-            detect_time: detected.elapsed,
+            resize_time: detected.preprocess,
+            detect_time: detected.elapsed.saturating_sub(detected.preprocess),
+            gflops: detected.gflops,
             track_time: start.elapsed(),
         }
     }

@@ -69,7 +69,9 @@ async fn metrics_cover_the_pipeline_with_bounded_labels() {
     assert!(text.contains("uavtrack_frames_received_total{stream=\"m1\"} 5"));
     assert!(text.contains("uavtrack_detector_input_size{dim=\"width\",stream=\"m1\"} 64"));
     assert!(text.contains("uavtrack_active_tracks{stream=\"m1\"} 1"));
-    for stage in ["queue", "decode", "detect", "track", "events", "total"] {
+    for stage in [
+        "queue", "decode", "resize", "detect", "track", "events", "total",
+    ] {
         assert!(
             text.contains(&format!(
                 "uavtrack_stage_seconds_count{{stage=\"{stage}\"}} 5"
@@ -96,6 +98,116 @@ async fn metrics_cover_the_pipeline_with_bounded_labels() {
         .await
         .unwrap();
     assert!(!text.contains("stream=\"m1\""));
+    server.shutdown().await.unwrap();
+}
+
+/// The value of the series `name{labels}` in a scrape.
+fn metric(text: &str, series: &str) -> Option<f64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(series)?.trim().parse().ok())
+}
+
+/// Polls /readyz until it answers 200 (or `seconds` pass); returns the last status and body.
+async fn wait_ready(c: &reqwest::Client, base: &str, seconds: u64) -> (u16, Value) {
+    let end = std::time::Instant::now() + Duration::from_secs(seconds);
+    loop {
+        let r = c.get(format!("{base}/readyz")).send().await.unwrap();
+        let status = r.status().as_u16();
+        let body: Value = r.json().await.unwrap();
+        if status == 200 || std::time::Instant::now() > end {
+            return (status, body);
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// The bundled default (our model `uavdet_ir`): loaded before /readyz says ready, used by
+/// streams that name no detector, on real thermal frames, with its resize stage and compute
+/// counted; a default that cannot load keeps /readyz at 503 and says why.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn default_model_is_loaded_before_ready_and_runs_on_real_frames() {
+    let Some(video) = common::shared_path("data/ir-drone/val/IR_DRONE_054.mp4") else {
+        return;
+    };
+    if !common::have_ffmpeg() || !common::have_onnxruntime() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let pattern = tmp.path().join("%02d.jpg");
+    let ok = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(&video)
+        .args(["-frames:v", "5", "-pix_fmt", "gray"])
+        .arg(&pattern)
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let server = start(&["server.default_detector=\"uavdet_ir\""]).await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let (status, body) = wait_ready(&c, &base, 60).await;
+    assert_eq!(status, 200, "{body}");
+    assert_eq!(body["default_detector"]["status"], "ready");
+    assert_eq!(body["default_detector"]["classes"][0], "drone");
+    let r = c
+        .post(format!("{base}/v1/streams"))
+        .json(&json!({"id": "ir"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let mut found = 0;
+    for i in 1..=5 {
+        let jpeg = std::fs::read(tmp.path().join(format!("{i:02}.jpg"))).unwrap();
+        let v: Value = c
+            .post(format!("{base}/v1/streams/ir/frames"))
+            .header("content-type", "image/jpeg")
+            .body(jpeg)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert_eq!(v["input_size"], json!([320, 256]), "{v}");
+        assert!(v["latency_ms"]["resize"].as_f64().unwrap() > 0.0, "{v}");
+        found += usize::from(v["detections"].as_u64().unwrap() > 0);
+    }
+    assert!(
+        found >= 4,
+        "the drone in view was detected on {found} of 5 frames"
+    );
+    let text = c
+        .get(format!("{base}/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    // Five inferences at the native size, from the card's figure.
+    let gflops = metric(&text, "uavtrack_detector_gflops_total{stream=\"ir\"}").unwrap();
+    assert!((gflops - 5.0 * 0.7232).abs() < 1e-6, "{gflops}");
+    assert_eq!(
+        metric(&text, "uavtrack_stage_seconds_count{stage=\"resize\"}"),
+        Some(5.0)
+    );
+    server.shutdown().await.unwrap();
+
+    let server = start(&["server.default_detector=\"no_such_model\""]).await;
+    let base = server.url();
+    let (status, body) = wait_ready(&c, &base, 2).await;
+    assert_eq!(status, 503, "{body}");
+    assert_eq!(body["default_detector"]["status"], "failed");
+    assert!(
+        body["default_detector"]["error"]
+            .as_str()
+            .unwrap()
+            .contains("no_such_model"),
+        "{body}"
+    );
+    let r = c.get(format!("{base}/healthz")).send().await.unwrap();
+    assert_eq!(r.status(), 200, "alive even when not ready");
     server.shutdown().await.unwrap();
 }
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from data import CLASSES
 from model import MAX_STRIDE, UAVDet, n_params
+from model_flops import macs
 
 
 def q(s):
@@ -50,6 +51,7 @@ def main():
     L.append(f"classes = [{', '.join(q(c) for c in CLASSES)}]")
     L.append('layout = "ultralytics"  # output0 [1, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores')
     L.append('output = "output0"')
+    L.append(f"gflops = {2 * macs(str(a.onnx), 320, 256) / 1e9:.4f}  # at native_size (training/model_flops.py)")
     L.append('licence = "MIT OR Apache-2.0"  # the weights; training data CC0 1.0')
     L.append("provenance = " + q(
         "Trained from scratch by training/train.py (our own code, no third-party weights) on the train "

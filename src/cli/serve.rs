@@ -17,8 +17,9 @@ pub struct ServeArgs {
     /// Listen address (overrides server.bind), e.g. 127.0.0.1:8080.
     #[arg(long, value_name = "HOST:PORT")]
     pub bind: Option<String>,
-    /// Also create a stream `demo` that loops a generated thermal clip with simulated detections,
-    /// so the web page has something to show.
+    /// Also create a stream `demo` so the web page has something to show: a real thermal video of
+    /// the shared data (`$UAVTRACK_SHARED/data/ir-drone/val/IR_DRONE_054.mp4`) through the default
+    /// detector, looped in real time; without those, a generated clip with simulated detections.
     #[arg(long)]
     pub demo: bool,
     /// Folder for the demo clip.
@@ -46,23 +47,9 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
                 .map_or(server.url(), |a| format!("http://{a}"))
         );
         if args.demo {
-            let clip = args.demo_dir.join("clip");
-            let dets = args.demo_dir.join("detections");
-            super::demo::write_clip(&clip, &dets, &config.detector.replay_class_names)?;
-            let body = json!({
-                "id": "demo",
-                "name": "clip",
-                "detector": format!("replay:{}", dets.display()),
-                "source": clip.display().to_string(),
-                "pace": "realtime",
-                "fps": 10.0,
-                "loop": true,
-            });
-            streams::create(&server.app, &body)
-                .await
-                .map_err(|e| anyhow::anyhow!("cannot create the demo stream: {e}"))?;
+            let what = start_demo(&server, &config, &args.demo_dir).await?;
             eprintln!(
-                "demo stream `demo` running: open {}/?stream=demo",
+                "demo stream `demo` running ({what}): open {}/?stream=demo",
                 server.url()
             );
         }
@@ -72,6 +59,57 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         Ok::<_, anyhow::Error>(())
     })?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// The real video the demo stream shows, relative to the shared data.
+const DEMO_VIDEO: &str = "data/ir-drone/val/IR_DRONE_054.mp4";
+
+/// Creates the `demo` stream; says what it shows.
+async fn start_demo(
+    server: &Server,
+    config: &crate::config::Config,
+    dir: &std::path::Path,
+) -> anyhow::Result<String> {
+    let video = crate::config::shared_dir().join(DEMO_VIDEO);
+    let detector = &config.server.default_detector;
+    if video.is_file() && !detector.is_empty() {
+        let body = json!({
+            "id": "demo",
+            "name": "IR_DRONE_054",
+            "source": video.display().to_string(),
+            "pace": "realtime",
+            "loop": true,
+        });
+        match streams::create(&server.app, &body).await {
+            Ok(_) => return Ok(format!("{} through {detector}", video.display())),
+            Err(e) => eprintln!(
+                "the demo cannot run {} through {detector} ({e}); showing the generated clip instead",
+                video.display()
+            ),
+        }
+    } else {
+        eprintln!(
+            "{} not found (set UAVTRACK_SHARED) or no server.default_detector: the demo shows a \
+             generated clip with simulated detections",
+            video.display()
+        );
+    }
+    let clip = dir.join("clip");
+    let dets = dir.join("detections");
+    super::demo::write_clip(&clip, &dets, &config.detector.replay_class_names)?;
+    let body = json!({
+        "id": "demo",
+        "name": "clip",
+        "detector": format!("replay:{}", dets.display()),
+        "source": clip.display().to_string(),
+        "pace": "realtime",
+        "fps": 10.0,
+        "loop": true,
+    });
+    streams::create(&server.app, &body)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot create the demo stream: {e}"))?;
+    Ok("a generated clip with simulated detections".into())
 }
 
 /// SIGINT (Ctrl-C) or SIGTERM.

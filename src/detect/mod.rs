@@ -17,6 +17,10 @@ pub struct DetectorOutput {
     pub detections: Vec<Detection>,
     /// Wall time of the call (preprocessing + inference + decoding).
     pub elapsed: Duration,
+    /// The part of `elapsed` spent resizing and normalising the frame into the model's input.
+    pub preprocess: Duration,
+    /// Compute spent by the call, when the detector knows it (from its model card).
+    pub gflops: Option<f64>,
     /// The input size actually used, when the detector resizes.
     pub input_size: Option<InputSize>,
 }

@@ -75,6 +75,7 @@ impl ReplayDetector {
             detections,
             elapsed: start.elapsed(),
             input_size: None,
+            ..Default::default()
         }
     }
 }

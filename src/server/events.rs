@@ -196,8 +196,9 @@ impl EventState {
         }
     }
 
-    /// Multi-object: `new` the first frame a track is reported, `end` when the tracker removes
-    /// an announced track; per-frame results carry every reported track (no `update` messages).
+    /// Multi-object: `new` the first frame a track is reported, `update` when a reported track's
+    /// state (tentative/confirmed/lost) or class changes, `end` when the tracker removes an
+    /// announced track. Box moves are not lifecycle changes: per-frame results carry every track.
     fn multi(&mut self, out: &crate::track::MultiOutput) -> Converted {
         let mut transitions = Vec::new();
         let tracks: Vec<TrackJson> = out
@@ -219,11 +220,23 @@ impl EventState {
             })
             .collect();
         for t in &tracks {
-            if self.announced.insert(t.id, t.clone()).is_none() {
-                let mut m = Map::new();
-                m.insert("track".into(), json!(t));
-                transitions.push(("new", m));
-            }
+            let kind = match self.announced.insert(t.id, t.clone()) {
+                None => "new",
+                Some(before) if before.state != t.state || before.class != t.class => {
+                    let mut m = Map::new();
+                    m.insert("track".into(), json!(t));
+                    m.insert(
+                        "previous".into(),
+                        json!({"state": before.state, "class": before.class}),
+                    );
+                    transitions.push(("update", m));
+                    continue;
+                }
+                Some(_) => continue,
+            };
+            let mut m = Map::new();
+            m.insert("track".into(), json!(t));
+            transitions.push((kind, m));
         }
         for e in &out.ended {
             if let Some(last) = self.announced.remove(&e.id) {
@@ -453,7 +466,7 @@ mod tests {
     }
 
     #[test]
-    fn multi_object_new_and_end() {
+    fn multi_object_new_update_and_end() {
         use crate::track::{EndReason, EndedTrack, MultiOutput, Track, TrackState};
         let mut st = EventState::new(vec!["drone".into(), "bird".into()]);
         let track = |id, class| Track {
@@ -472,11 +485,32 @@ mod tests {
         assert_eq!(kinds, ["new", "new"]);
         assert_eq!(c.fields["tracks"][1]["class"], "bird");
         assert_eq!(c.active_tracks, 2);
+        // A moved box is no lifecycle change; a state or class change is an `update`.
+        let mut moved = track(1, 0);
+        moved.bbox = BBox::from_xywh(3.0, 1.0, 5.0, 5.0);
         assert!(
-            st.convert(&frame(vec![track(1, 0), track(2, 1)], vec![]))
+            st.convert(&frame(vec![moved, track(2, 1)], vec![]))
                 .transitions
                 .is_empty()
         );
+        let mut lost = track(2, 1);
+        lost.state = TrackState::Lost;
+        let c = st.convert(&frame(vec![track(1, 0), lost], vec![]));
+        assert_eq!(c.transitions.len(), 1);
+        let (kind, update) = &c.transitions[0];
+        assert_eq!(*kind, "update");
+        assert_eq!(
+            (&update["track"]["state"], &update["previous"]["state"]),
+            (&json!("lost"), &json!("confirmed"))
+        );
+        let c = st.convert(&frame(vec![track(1, 1), track(2, 1)], vec![]));
+        let kinds: Vec<_> = c
+            .transitions
+            .iter()
+            .map(|t| (t.0, t.1["track"]["id"].clone()))
+            .collect();
+        assert_eq!(kinds, [("update", json!(1)), ("update", json!(2))]);
+        assert_eq!(c.transitions[0].1["previous"]["class"], "drone");
         let ended = EndedTrack {
             id: 2,
             reason: EndReason::Expired,
@@ -484,7 +518,7 @@ mod tests {
             age: 9,
             last_bbox: BBox::from_xywh(7.0, 0.0, 5.0, 5.0),
         };
-        let c = st.convert(&frame(vec![track(1, 0)], vec![ended]));
+        let c = st.convert(&frame(vec![track(1, 1)], vec![ended]));
         assert_eq!(c.transitions.len(), 1);
         let (kind, end) = &c.transitions[0];
         assert_eq!((*kind, &end["reason"]), ("end", &json!("expired")));

@@ -8,7 +8,9 @@ use prometheus::{
 };
 
 /// Stages timed per frame.
-pub const STAGES: &[&str] = &["queue", "decode", "detect", "track", "events", "total"];
+pub const STAGES: &[&str] = &[
+    "queue", "decode", "resize", "detect", "track", "events", "total",
+];
 
 /// Why a frame was dropped.
 pub const DROP_REASONS: &[&str] = &[

@@ -44,6 +44,19 @@ pub enum Phase {
     Closing,
 }
 
+/// Whether `server.default_detector` can serve streams: readiness waits for it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DefaultDetector {
+    /// None configured: streams must name their detector.
+    None,
+    /// The model is being loaded (on a blocking thread at start).
+    Loading,
+    /// Loaded; the class names it reports.
+    Ready(Vec<String>),
+    /// It cannot be built: why (readyz says so; streams naming another detector still work).
+    Failed(String),
+}
+
 /// State shared by every handler and task.
 pub struct App {
     pub config: Config,
@@ -64,6 +77,7 @@ pub struct App {
     /// Open WebSocket tasks; shutdown waits for them to send their close frames.
     pub sockets: AtomicUsize,
     pub sockets_closed: tokio::sync::Notify,
+    pub default_detector: std::sync::Mutex<DefaultDetector>,
 }
 
 /// Counts an open WebSocket while alive.
@@ -108,8 +122,47 @@ impl App {
             started: Instant::now(),
             sockets: AtomicUsize::new(0),
             sockets_closed: tokio::sync::Notify::new(),
+            default_detector: std::sync::Mutex::new(
+                match config.server.default_detector.as_str() {
+                    "" => DefaultDetector::None,
+                    _ => DefaultDetector::Loading,
+                },
+            ),
             config,
         })
+    }
+
+    /// Loads `server.default_detector` once so the first stream does not wait for the model and
+    /// readiness reflects whether it can run. Replay detectors read per-stream files: they are
+    /// only checked for a valid spec.
+    async fn load_default_detector(self: &Arc<Self>) {
+        let spec = self.config.server.default_detector.clone();
+        if spec.is_empty() {
+            return;
+        }
+        let config = self.config.clone();
+        let loaded = tokio::task::spawn_blocking(move || {
+            let parsed: crate::detect::DetectorSpec = spec.parse().map_err(|e| format!("{e}"))?;
+            match parsed {
+                crate::detect::DetectorSpec::Replay(_) => Ok(Vec::new()),
+                onnx => crate::detect::build(&onnx, "default", &config)
+                    .map(|d| d.class_names().to_vec())
+                    .map_err(|e| e.to_string()),
+            }
+        })
+        .await
+        .unwrap_or_else(|_| Err("loading the default detector crashed".into()));
+        let state = match loaded {
+            Ok(names) => DefaultDetector::Ready(names),
+            Err(e) => {
+                tracing::error!(
+                    error = %e,
+                    "server.default_detector cannot be loaded; /readyz answers 503"
+                );
+                DefaultDetector::Failed(e)
+            }
+        };
+        *self.default_detector.lock().expect("default detector lock") = state;
     }
 
     pub fn phase(&self) -> Phase {
@@ -212,6 +265,8 @@ impl Server {
             .map(|l| l.local_addr())
             .transpose()?;
         let (stop, stop_rx) = watch::channel(false);
+        let loader = app.clone();
+        tokio::spawn(async move { loader.load_default_detector().await });
         let router = routes::router(app.clone());
         let app2 = app.clone();
         let mut stop_main = stop_rx.clone();

@@ -17,7 +17,7 @@ use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
 use super::error::{ApiError, code_for_status};
-use super::{App, Phase, auth, ingest, streams, subscribe, web};
+use super::{App, DefaultDetector, Phase, auth, ingest, streams, subscribe, web};
 
 /// Every route the service serves (method, path template); `api/openapi.yaml` documents exactly
 /// these (checked by a test).
@@ -220,9 +220,25 @@ async fn healthz() -> Response {
 /// stream at creation (a stream whose model fails to load is never created).
 async fn readyz(State(app): State<Arc<App>>) -> Response {
     let phase = app.phase();
-    let ready = phase == Phase::Running && !app.pool.is_closed() && app.workers > 0;
+    let default = app
+        .default_detector
+        .lock()
+        .expect("default detector lock")
+        .clone();
+    let spec = &app.config.server.default_detector;
+    let detector = match &default {
+        DefaultDetector::None => json!({"spec": spec, "status": "none"}),
+        DefaultDetector::Loading => json!({"spec": spec, "status": "loading"}),
+        DefaultDetector::Ready(classes) => {
+            json!({"spec": spec, "status": "ready", "classes": classes})
+        }
+        DefaultDetector::Failed(e) => json!({"spec": spec, "status": "failed", "error": e}),
+    };
+    let detector_ok = matches!(default, DefaultDetector::None | DefaultDetector::Ready(_));
+    let ready = phase == Phase::Running && !app.pool.is_closed() && app.workers > 0 && detector_ok;
     let body = json!({
         "ready": ready,
+        "default_detector": detector,
         "phase": match phase { Phase::Running => "running", Phase::Draining => "draining", Phase::Closing => "closing" },
         "workers": app.workers,
         "streams": app.streams.read().expect("streams lock").len(),

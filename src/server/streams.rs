@@ -885,8 +885,9 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                 pipeline = Some(p);
                 let t0 = Instant::now();
                 let conv_out = conv.convert(&result.output);
+                *stream.target_present.lock().expect("target lock") =
+                    Some(conv_out.active_tracks > 0);
                 for (kind, body) in conv_out.transitions {
-                    *stream.target_present.lock().expect("target lock") = Some(kind == "present");
                     let mut body = body;
                     body.insert("frame_id".into(), frame_id.into());
                     body.insert("timestamp".into(), json!(frame.timestamp));
@@ -897,6 +898,9 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                 let size = stream.input_size.load(Ordering::Relaxed);
                 let (iw, ih) = ((size >> 32) as i64, (size & 0xffff_ffff) as i64);
                 let m = &app.metrics;
+                if let Some(g) = result.gflops {
+                    m.detector_gflops.with_label_values(&[&id]).inc_by(g);
+                }
                 m.detector_input_pixels
                     .with_label_values(&[&id, "width"])
                     .set(iw);
@@ -927,6 +931,7 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                     json!({
                         "queue": ms(queued),
                         "decode": ms(decode),
+                        "resize": ms(result.resize_time),
                         "detect": ms(result.detect_time),
                         "track": ms(result.track_time),
                         "total": ms(total),
@@ -938,6 +943,7 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                 for (stage, d) in [
                     ("queue", queued),
                     ("decode", decode),
+                    ("resize", result.resize_time),
                     ("detect", result.detect_time),
                     ("track", result.track_time),
                     ("events", events_time),

@@ -11,6 +11,8 @@ pub async fn start(sets: &[&str]) -> Server {
     let mut all: Vec<String> = vec![
         "server.bind=\"127.0.0.1:0\"".into(),
         "server.auth.tokens_env=\"\"".into(),
+        // Streams in these tests name their detector; tests of the default model set it.
+        "server.default_detector=\"\"".into(),
     ];
     all.extend(sets.iter().map(|s| s.to_string()));
     let config = Config::load(None, &all).expect("test config");

@@ -32,6 +32,11 @@ pub struct ModelCard {
     #[serde(default)]
     pub output: Option<String>,
     pub input: InputSpec,
+    /// GFLOPs of one inference at `input.native_size` (2 x multiply-accumulates of the conv and
+    /// matmul layers, as `training/model_flops.py` counts them); scaled by input area for other
+    /// sizes. Absent: the detector reports no compute.
+    #[serde(default)]
+    pub gflops: Option<f64>,
     pub licence: String,
     pub provenance: String,
     #[serde(default)]
@@ -181,7 +186,18 @@ impl ModelCard {
         if self.strides.is_empty() || self.strides.contains(&0) {
             return Err("`strides` must be positive".into());
         }
+        if self.gflops.is_some_and(|g| !(g.is_finite() && g > 0.0)) {
+            return Err("`gflops` must be a positive number".into());
+        }
         Ok(())
+    }
+
+    /// GFLOPs of one inference at `size`: the card's figure scaled by the input area (the nets
+    /// this reads are fully convolutional, so compute grows with the pixels).
+    pub fn gflops_at(&self, size: InputSize) -> Option<f64> {
+        let native = self.native_size().ok()?;
+        let area = |s: InputSize| f64::from(s.width) * f64::from(s.height);
+        self.gflops.map(|g| g * area(size) / area(native))
     }
 
     pub fn native_size(&self) -> Result<InputSize, String> {
@@ -261,6 +277,19 @@ mod tests {
         assert!(err.contains("input.colour"), "{err}");
         let err = ModelCard::from_toml(&CARD.replace("320x256", "330x256")).unwrap_err();
         assert!(err.contains("stride"), "{err}");
+    }
+
+    #[test]
+    fn compute_scales_with_input_area() {
+        let c = ModelCard::from_toml(CARD).unwrap();
+        assert_eq!(c.gflops_at("320x256".parse().unwrap()), None);
+        let c = ModelCard::from_toml(&format!("gflops = 0.5\n{CARD}")).unwrap();
+        let at = |s: &str| c.gflops_at(s.parse().unwrap()).unwrap();
+        assert!((at("320x256") - 0.5).abs() < 1e-12);
+        assert!((at("640x512") - 2.0).abs() < 1e-12);
+        assert!((at("160x128") - 0.125).abs() < 1e-12);
+        let err = ModelCard::from_toml(&format!("gflops = -1.0\n{CARD}")).unwrap_err();
+        assert!(err.contains("gflops"), "{err}");
     }
 
     #[test]

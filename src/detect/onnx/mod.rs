@@ -397,6 +397,7 @@ impl Detector for OnnxDetector {
             .pre
             .run(frame, &card.input, size, &mut self.tensor)
             .map_err(inference_err)?;
+        let preprocess = start.elapsed();
         let params = DecodeParams {
             num_classes: card.classes.len(),
             input: size,
@@ -419,6 +420,8 @@ impl Detector for OnnxDetector {
         Ok(DetectorOutput {
             detections,
             elapsed: start.elapsed(),
+            preprocess,
+            gflops: card.gflops_at(size),
             input_size: Some(size),
         })
     }
