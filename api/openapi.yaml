@@ -362,7 +362,7 @@ components:
         id: {type: string, pattern: "^[A-Za-z0-9_.-]{1,64}$", description: "Default: s1, s2, ..."}
         name: {type: string, description: "Sequence name the detector uses (replay reads DIR/NAME.txt); default: the id."}
         tracker: {type: string, description: "Default: pipeline.tracker (mdtc)."}
-        detector: {type: string, description: "A detector spec (replay:DIR); default: server.default_detector."}
+        detector: {type: string, description: "A detector spec: replay:DIR, a model NAME (uavdet_ir, yolox_nano, ...) or path/NAME.onnx; default: server.default_detector (uavdet_ir)."}
         input_size: {type: string, description: "Input-size policy: native or WxH (detector.input_size)."}
         target_classes: {type: array, items: {type: string}, description: "mdtc.target_classes."}
         config:

@@ -6,9 +6,12 @@
 #   there after ORT_DYLIB_PATH (see src/detect/onnx/runtime.rs);
 # - chromium, node/npm and playwright-core (tests/web) for the web page test; prometheus and
 #   promtool for the docker/ checks.
-# Does nothing for what is already there.
+# Does nothing for what is already there. `--runtime`: only what the service needs to run (ffmpeg
+# and ONNX Runtime), not the test tools.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+RUNTIME_ONLY=0
+[ "${1:-}" = "--runtime" ] && RUNTIME_ONLY=1
 ORT_WHEEL="onnxruntime==1.32.0"
 ORT_DIR=".onnxruntime"
 
@@ -22,10 +25,12 @@ command -v ffmpeg >/dev/null 2>&1 && command -v ffprobe >/dev/null 2>&1 || need+
 if ! have_ort && ! python3 -m pip --version >/dev/null 2>&1; then
   need+=(python3 python3-pip)
 fi
-[ -x /usr/bin/chromium ] || need+=(chromium)
-command -v promtool >/dev/null 2>&1 && command -v prometheus >/dev/null 2>&1 || need+=(prometheus)
-command -v node >/dev/null 2>&1 || need+=(nodejs)
-command -v npm >/dev/null 2>&1 || need+=(npm)
+if [ $RUNTIME_ONLY = 0 ]; then
+  [ -x /usr/bin/chromium ] || need+=(chromium)
+  command -v promtool >/dev/null 2>&1 && command -v prometheus >/dev/null 2>&1 || need+=(prometheus)
+  command -v node >/dev/null 2>&1 || need+=(nodejs)
+  command -v npm >/dev/null 2>&1 || need+=(npm)
+fi
 if [ ${#need[@]} -gt 0 ]; then
   sudo=""
   [ "$(id -u)" -eq 0 ] || sudo="sudo"
@@ -39,7 +44,7 @@ if ! have_ort; then
   python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore \
     --no-deps --target "$ORT_DIR" "$ORT_WHEEL"
 fi
-if [ ! -d tests/web/node_modules/playwright-core ]; then
+if [ $RUNTIME_ONLY = 0 ] && [ ! -d tests/web/node_modules/playwright-core ]; then
   echo "setup: installing playwright-core (npm, tests/web)" >&2
   npm install --prefix tests/web --no-audit --no-fund --silent
 fi
