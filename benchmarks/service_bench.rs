@@ -1,9 +1,13 @@
 //! Load generator for `uavtrack serve` (run by benchmarks/service_bench.sh; see benchmarks/service.md).
 //!
-//! service_bench --server URL --jpegs DIR[,DIR...] --dets DIR [--mode closed|open] [--rate FPS]
-//!               [--seconds S] [--token T]
+//! service_bench --server URL --jpegs DIR[,DIR...] [--detector SPEC | --dets DIR]
+//!               [--mode closed|open] [--rate FPS] [--seconds S] [--token T]
 //!
 //! One stream per JPEG folder (named after it, so replay detections `DIR/NAME.txt` line up).
+//! `--detector` runs a model (e.g. uavdet_ir); `--dets DIR` = `--detector replay:DIR`.
+//! closed mode reports the detector's own time per frame (resize + inference, as the server
+//! measured it on that frame) beside the client's end-to-end latency, and the service overhead
+//! (end-to-end less detector) as a ratio of the detector time.
 //! closed: each stream posts its frames synchronously, one in flight, as fast as answered.
 //! open:   each stream offers frames at --rate per second with ?async=true regardless of answers
 //!         (overload), then the server's own counts are read back and reconciled.
@@ -18,7 +22,7 @@ use serde_json::{Value, json};
 struct Args {
     server: String,
     jpegs: Vec<PathBuf>,
-    dets: PathBuf,
+    detector: String,
     open: bool,
     rate: f64,
     seconds: f64,
@@ -29,7 +33,7 @@ fn args() -> Args {
     let mut a = Args {
         server: "http://127.0.0.1:8080".into(),
         jpegs: vec![],
-        dets: PathBuf::new(),
+        detector: String::new(),
         open: false,
         rate: 30.0,
         seconds: 20.0,
@@ -41,7 +45,8 @@ fn args() -> Args {
         match k.as_str() {
             "--server" => a.server = v,
             "--jpegs" => a.jpegs = v.split(',').map(PathBuf::from).collect(),
-            "--dets" => a.dets = v.into(),
+            "--dets" => a.detector = format!("replay:{v}"),
+            "--detector" => a.detector = v,
             "--mode" => a.open = v == "open",
             "--rate" => a.rate = v.parse().expect("--rate FPS"),
             "--seconds" => a.seconds = v.parse().expect("--seconds S"),
@@ -50,6 +55,7 @@ fn args() -> Args {
         }
     }
     assert!(!a.jpegs.is_empty(), "--jpegs DIR[,DIR...]");
+    assert!(!a.detector.is_empty(), "--detector SPEC or --dets DIR");
     a
 }
 
@@ -84,6 +90,11 @@ struct Closed {
     frames: u64,
     client_ms: Vec<f64>,
     server_total: Vec<f64>,
+    /// The detector's call: resize + inference.
+    detector: Vec<f64>,
+    /// Client end-to-end less the detector's call, per frame.
+    overhead: Vec<f64>,
+    resize: Vec<f64>,
     detect: Vec<f64>,
     decode: Vec<f64>,
     queue: Vec<f64>,
@@ -110,7 +121,7 @@ async fn main() {
             .send()
             .await;
         let r = auth(client.post(format!("{}/v1/streams", a.server)))
-            .json(&json!({"id": id, "name": name, "detector": format!("replay:{}", a.dets.display())}))
+            .json(&json!({"id": id, "name": name, "detector": a.detector}))
             .send()
             .await
             .unwrap();
@@ -160,10 +171,16 @@ async fn main() {
                     match req.send().await {
                         Ok(r) if r.status() == 200 => {
                             let v: Value = r.json().await.unwrap();
-                            out.client_ms.push(t.elapsed().as_secs_f64() * 1e3);
+                            let client = t.elapsed().as_secs_f64() * 1e3;
+                            out.client_ms.push(client);
                             let l = &v["latency_ms"];
                             out.server_total.push(l["total"].as_f64().unwrap());
-                            out.detect.push(l["detect"].as_f64().unwrap());
+                            let (resize, detect) =
+                                (l["resize"].as_f64().unwrap(), l["detect"].as_f64().unwrap());
+                            out.resize.push(resize);
+                            out.detect.push(detect);
+                            out.detector.push(resize + detect);
+                            out.overhead.push(client - resize - detect);
                             out.decode.push(l["decode"].as_f64().unwrap());
                             out.queue.push(l["queue"].as_f64().unwrap());
                             out.track.push(l["track"].as_f64().unwrap());
@@ -226,22 +243,36 @@ async fn main() {
             all.errors += r.errors;
             all.client_ms.append(&mut r.client_ms);
             all.server_total.append(&mut r.server_total);
+            all.detector.append(&mut r.detector);
+            all.overhead.append(&mut r.overhead);
+            all.resize.append(&mut r.resize);
             all.detect.append(&mut r.detect);
             all.decode.append(&mut r.decode);
             all.queue.append(&mut r.queue);
             all.track.append(&mut r.track);
         }
-        let detect_mean = mean(&all.detect);
-        let client_mean = mean(&all.client_ms);
+        let stats =
+            |v: &mut Vec<f64>| json!({"mean": mean(v), "p50": pct(v, 0.5), "p99": pct(v, 0.99)});
+        let (detector_mean, overhead_mean) = (mean(&all.detector), mean(&all.overhead));
+        let (detector_p50, overhead_p50) =
+            (pct(&mut all.detector, 0.5), pct(&mut all.overhead, 0.5));
         println!(
             "{}",
             json!({
-                "mode": "closed", "streams": results.len(), "seconds": elapsed, "frames": all.frames, "errors": all.errors,
-                "fps": all.frames as f64 / elapsed,
-                "client_ms": {"mean": client_mean, "p50": pct(&mut all.client_ms, 0.5), "p99": pct(&mut all.client_ms, 0.99)},
-                "server_total_ms": {"mean": mean(&all.server_total), "p50": pct(&mut all.server_total, 0.5), "p99": pct(&mut all.server_total, 0.99)},
-                "detect_ms_mean": detect_mean, "decode_ms_mean": mean(&all.decode), "queue_ms_mean": mean(&all.queue), "track_ms_mean": mean(&all.track),
-                "overhead_ms_mean": client_mean - detect_mean,
+                "mode": "closed", "detector": a.detector, "streams": results.len(), "seconds": elapsed,
+                "frames": all.frames, "errors": all.errors, "fps": all.frames as f64 / elapsed,
+                "client_ms": stats(&mut all.client_ms),
+                "server_total_ms": stats(&mut all.server_total),
+                "detector_ms": stats(&mut all.detector),
+                "overhead_ms": stats(&mut all.overhead),
+                "overhead_ratio_mean": overhead_mean / detector_mean,
+                // With the server saturated (4 streams on its one core), each frame costs 1/fps of
+                // the core; what is not the detector's call is the service's.
+                "service_ms_per_frame": 1e3 * elapsed / all.frames as f64,
+                "throughput_overhead_ratio": (1e3 * elapsed / all.frames as f64 - detector_mean) / detector_mean,
+                "overhead_ratio_p50": overhead_p50 / detector_p50,
+                "resize_ms_mean": mean(&all.resize), "detect_ms_mean": mean(&all.detect),
+                "decode_ms_mean": mean(&all.decode), "queue_ms_mean": mean(&all.queue), "track_ms_mean": mean(&all.track),
             })
         );
     }

@@ -284,6 +284,12 @@ fn decode_image(
             message: "truncated: no end-of-image marker".into(),
         });
     }
+    if format == FrameFormat::Jpeg
+        && color == VideoPixelFormat::Gray
+        && let Some(decoded) = decode_jpeg_luma(body, limits)
+    {
+        return decoded;
+    }
     let (w, h) = ImageReader::with_format(Cursor::new(body), fmt)
         .into_dimensions()
         .map_err(image_err)?;
@@ -307,6 +313,51 @@ fn decode_image(
         },
     };
     Ok((w, h, pixels))
+}
+
+/// A JPEG straight to its luma plane (zune-jpeg keeps Y and skips chroma upsampling and colour
+/// conversion): ~4x faster than decoding to RGB and converting back to grey, which is what
+/// ffmpeg's "grey" MJPEG (three channels, flat chroma) would otherwise cost. `None` for
+/// colour spaces it does not take this way (CMYK, YCCK...): the general path handles them.
+fn decode_jpeg_luma(
+    body: &[u8],
+    limits: &FrameLimits,
+) -> Option<Result<(u32, u32, Pixels), DecodeError>> {
+    use zune_core::colorspace::ColorSpace;
+    let err = |message: String| DecodeError::Image {
+        format: "jpeg",
+        message,
+    };
+    let options = zune_core::options::DecoderOptions::default()
+        .set_strict_mode(false)
+        // The frame limits are checked below with the service's own error.
+        .set_max_width(usize::from(u16::MAX))
+        .set_max_height(usize::from(u16::MAX))
+        .jpeg_set_out_colorspace(ColorSpace::Luma);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(
+        zune_core::bytestream::ZCursor::new(body),
+        options,
+    );
+    if let Err(e) = decoder.decode_headers() {
+        return Some(Err(err(e.to_string())));
+    }
+    if !matches!(
+        decoder.input_colorspace(),
+        Some(ColorSpace::YCbCr | ColorSpace::Luma)
+    ) {
+        return None;
+    }
+    let (w, h) = decoder.dimensions()?;
+    let (w, h) = (w as u32, h as u32);
+    if let Err(e) = check_size(w, h, limits) {
+        return Some(Err(e));
+    }
+    Some(
+        decoder
+            .decode()
+            .map(|luma| (w, h, Pixels::Gray8(luma)))
+            .map_err(|e| err(e.to_string())),
+    )
 }
 
 /// Whether a JPEG ends with its EOI marker (trailing padding bytes allowed).
@@ -362,6 +413,53 @@ mod tests {
         )
         .unwrap();
         encode_jpeg(&f, 90).unwrap()
+    }
+
+    /// The grey fast path gives the JPEG's own luma (Y, BT.601 — what ffmpeg's `-pix_fmt gray`
+    /// gives for videos): on grey content that is what the general path gives; on colour content
+    /// it is Y of the decoded RGB. Colour output still decodes colour.
+    #[test]
+    fn jpeg_luma_path_matches_the_general_decoder() {
+        let desc = FrameDesc {
+            format: FrameFormat::Jpeg,
+            width: None,
+            height: None,
+        };
+        let (w, h) = (40u32, 24u32);
+        // Smooth colour (no clipping after chroma subsampling).
+        let rgb: Vec<u8> = (0..w * h)
+            .flat_map(|i| [(i % w * 5) as u8, (i / w * 8) as u8, 100])
+            .collect();
+        let mut colour = Vec::new();
+        image::RgbImage::from_raw(w, h, rgb)
+            .unwrap()
+            .write_to(&mut Cursor::new(&mut colour), ImageFormat::Jpeg)
+            .unwrap();
+        for body in [&jpeg(w, h), &colour] {
+            let fast = decode(&desc, body, &LIMITS, VideoPixelFormat::Gray, 0).unwrap();
+            let general = image::load_from_memory_with_format(body, ImageFormat::Jpeg)
+                .unwrap()
+                .to_rgb8();
+            assert_eq!((fast.width(), fast.height()), (w, h));
+            let Pixels::Gray8(fast) = fast.pixels() else {
+                panic!("grey output")
+            };
+            let worst = fast
+                .iter()
+                .zip(general.pixels())
+                .map(|(a, p)| {
+                    let [r, g, b] = p.0.map(f64::from);
+                    let y = (0.299 * r + 0.587 * g + 0.114 * b).round() as u8;
+                    a.abs_diff(y)
+                })
+                .max()
+                .unwrap();
+            assert!(worst <= 3, "luma differs by {worst}");
+        }
+        let rgb = decode(&desc, &colour, &LIMITS, VideoPixelFormat::Rgb, 0).unwrap();
+        assert!(matches!(rgb.pixels(), Pixels::Rgb8(_)));
+        let big = decode(&desc, &jpeg(80, 8), &LIMITS, VideoPixelFormat::Gray, 0).unwrap_err();
+        assert!(matches!(big, DecodeError::TooLarge { .. }), "{big:?}");
     }
 
     fn raw(format: FrameFormat, w: u32, h: u32) -> FrameDesc {
