@@ -54,6 +54,8 @@ pub struct SourceConfig {
     pub video_pixel_format: VideoPixelFormat,
     pub ffmpeg: String,
     pub ffprobe: String,
+    /// Seconds without data before ffprobe/ffmpeg give up on a live URL (0 = wait forever).
+    pub network_timeout_s: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -252,6 +254,15 @@ impl Config {
             return Err(ConfigError::Invalid {
                 path: "detector.score_thresh".into(),
                 message: "must be in [0, 1]".into(),
+            });
+        }
+        let timeout = self.source.network_timeout_s;
+        if !(timeout.is_finite() && timeout >= 0.0) {
+            return Err(ConfigError::Invalid {
+                path: "source.network_timeout_s".into(),
+                message: format!(
+                    "must be a number of seconds >= 0 (0 = no timeout), got {timeout}"
+                ),
             });
         }
         let onnx = &self.onnx;
@@ -516,5 +527,20 @@ mod tests {
         assert!(Config::load(None, &["detector.score_thresh=2".into()]).is_err());
         assert!(Config::load(None, &["mdtc".into()]).is_err());
         assert!(Config::load(None, &["mdtc.det_thresh.x=1".into()]).is_err());
+        for bad in ["-1", "nan", "inf"] {
+            let err = Config::load(None, &[format!("source.network_timeout_s={bad}")])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("source.network_timeout_s"), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn network_timeout_defaults_to_10_s_and_0_is_allowed() {
+        assert_eq!(Config::defaults().source.network_timeout_s, 10.0);
+        let c = Config::load(None, &["source.network_timeout_s=0".into()]).unwrap();
+        assert_eq!(c.source.network_timeout_s, 0.0);
+        let c = Config::load(None, &["source.network_timeout_s=2.5".into()]).unwrap();
+        assert_eq!(c.source.network_timeout_s, 2.5);
     }
 }

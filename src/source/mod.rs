@@ -585,6 +585,7 @@ mod tests {
             video_pixel_format: crate::config::VideoPixelFormat::Gray,
             ffmpeg: "ffmpeg".into(),
             ffprobe: "ffprobe".into(),
+            network_timeout_s: 0.0,
         };
         let blank = open_stream(&seqs[0], &cfg).unwrap();
         assert!(!blank.has_pixels());
