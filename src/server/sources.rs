@@ -14,7 +14,7 @@ use serde_json::{Map, Value, json};
 use super::error::ApiError;
 use super::streams::{Incoming, Pace, SourceStatus, Stream};
 use super::{App, Phase};
-use crate::source::{self, FrameSource, VideoSource};
+use crate::source::{self, FrameSource, KillHandle, VideoSource};
 
 /// URL schemes read as live streams (retried with backoff; ffmpeg reads them directly).
 pub const LIVE_SCHEMES: &[&str] = &[
@@ -56,7 +56,7 @@ pub fn check_url(url: &str) -> Result<(), ApiError> {
 fn open(url: &str, app: &App) -> Result<Box<dyn FrameSource>, String> {
     let cfg = &app.config.source;
     if is_live(url) {
-        return VideoSource::open_url(url, cfg)
+        return VideoSource::open_url(url, cfg, KillHandle::new())
             .map(|s| Box::new(s) as Box<dyn FrameSource>)
             .map_err(|e| e.to_string());
     }

@@ -17,7 +17,7 @@ use crate::config::SourceConfig;
 use crate::core::{Frame, FrameMeta};
 
 pub use images::ImageSource;
-pub use video::VideoSource;
+pub use video::{KillHandle, VideoSource};
 
 /// File extensions (lower case) read as videos.
 pub const VIDEO_EXTENSIONS: &[&str] = &[

@@ -5,12 +5,19 @@
 //! this can go wrong ends the iteration with one error naming the file: ffmpeg exiting non-zero
 //! (with the tail of its stderr), output ending mid-frame, or far fewer frames than the
 //! container claims (a truncated file often decodes "successfully" up to the cut).
+//!
+//! A live URL ([`VideoSource::open_url`]) gets `source.network_timeout_s` as ffmpeg's I/O
+//! timeout, so a source that stops sending without closing the connection ends the iteration
+//! with a "stalled" error instead of blocking forever; a [`KillHandle`] stops ffprobe or ffmpeg
+//! from another thread (the reader then sees the output end, and reaps the child).
 
 use std::collections::VecDeque;
 use std::io::{self, BufReader, ErrorKind, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use serde::Deserialize;
 
@@ -42,6 +49,64 @@ const TRUNCATION_MARKERS: &[&str] = &[
     "unexpected end",
 ];
 
+/// What ffmpeg says when a read or connect timed out (`ETIMEDOUT`: "Connection timed out", also
+/// "Operation timed out"). Not "timeout": ffmpeg quotes URLs like `tcp://h:p?timeout=N`.
+const TIMEOUT_MARKERS: &[&str] = &["timed out"];
+
+/// Stops a source's ffprobe or ffmpeg child from another thread: [`kill`](Self::kill) kills the
+/// child running now and any started through this handle afterwards. The reader blocked on the
+/// child's output then sees it end, reaps the child and ends with an error saying it was stopped.
+#[derive(Clone, Default)]
+pub struct KillHandle(Arc<Mutex<Killable>>);
+
+#[derive(Default)]
+struct Killable {
+    killed: bool,
+    child: Option<Child>,
+}
+
+impl KillHandle {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Kills the child (without waiting: its reader reaps it); later children die at start.
+    pub fn kill(&self) {
+        let mut k = self.lock();
+        k.killed = true;
+        if let Some(child) = k.child.as_mut() {
+            let _ = child.kill();
+        }
+    }
+
+    pub fn is_killed(&self) -> bool {
+        self.lock().killed
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Killable> {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Keeps `child` where [`kill`](Self::kill) reaches it; false (the child killed and reaped)
+    /// when the handle was killed already.
+    fn hold(&self, mut child: Child) -> bool {
+        let mut k = self.lock();
+        if k.killed {
+            drop(k);
+            let _ = child.kill();
+            let _ = child.wait();
+            return false;
+        }
+        k.child = Some(child);
+        true
+    }
+
+    /// Takes the child back (to wait for it outside the lock).
+    fn take(&self) -> Option<Child> {
+        self.lock().child.take()
+    }
+}
+
 /// A video decoded by an ffmpeg child; the child is killed and reaped when this is dropped.
 pub struct VideoSource {
     path: PathBuf,
@@ -49,7 +114,10 @@ pub struct VideoSource {
     expected: Option<Expected>,
     format: VideoPixelFormat,
     frame_bytes: usize,
-    child: Option<Child>,
+    /// The network I/O timeout given to ffmpeg (live URLs only).
+    timeout: Option<Duration>,
+    /// Holds the ffmpeg child.
+    child: KillHandle,
     stdout: Option<BufReader<ChildStdout>>,
     stderr: Option<JoinHandle<String>>,
     decoded: u64,
@@ -71,20 +139,30 @@ impl VideoSource {
             path: shown(path),
             message: format!("cannot open video: {e}"),
         })?;
-        Self::start(path, ffmpeg_url(path), config)
+        Self::start(path, ffmpeg_url(path), config, None, KillHandle::new())
     }
 
-    /// Opens a URL ffmpeg reads itself (`rtsp://`, `http://`, ...); errors name the URL.
-    pub fn open_url(url: &str, config: &SourceConfig) -> Result<Self, SourceError> {
-        Self::start(Path::new(url), url.into(), config)
+    /// Opens a live URL ffmpeg reads itself (`rtsp://`, `http://`, ...); errors name the URL.
+    /// ffprobe and ffmpeg give up after `config.network_timeout_s` without data (0: never), and
+    /// `kill` stops either of them from another thread.
+    pub fn open_url(
+        url: &str,
+        config: &SourceConfig,
+        kill: KillHandle,
+    ) -> Result<Self, SourceError> {
+        let timeout = network_timeout(config.network_timeout_s);
+        Self::start(Path::new(url), url.into(), config, timeout, kill)
     }
 
     fn start(
         path: &Path,
         input: std::ffi::OsString,
         config: &SourceConfig,
+        timeout: Option<Duration>,
+        kill: KillHandle,
     ) -> Result<Self, SourceError> {
-        let probe = probe(path, &input, &config.ffprobe)?;
+        let input_opts = timeout_options(&input.to_string_lossy(), timeout);
+        let probe = probe(path, &input, &config.ffprobe, &input_opts, timeout, &kill)?;
         let channels = match config.video_pixel_format {
             VideoPixelFormat::Gray => 1,
             VideoPixelFormat::Rgb => 3,
@@ -101,6 +179,7 @@ impl VideoSource {
             .args(["-v", "error", "-nostdin"])
             // Rotation metadata would make ffmpeg's frames differ from the probed size.
             .arg("-noautorotate")
+            .args(&input_opts)
             .arg("-i")
             .arg(&input)
             // The probed stream; every decoded frame once, none duplicated or dropped to a fixed
@@ -130,6 +209,9 @@ impl VideoSource {
             },
             None => None,
         };
+        if !kill.hold(child) {
+            return Err(stopped_err(path, "before ffmpeg started"));
+        }
         Ok(Self {
             path: path.to_path_buf(),
             info: SourceInfo {
@@ -141,7 +223,8 @@ impl VideoSource {
             expected: probe.expected,
             format: config.video_pixel_format,
             frame_bytes,
-            child: Some(child),
+            timeout,
+            child: kill,
             stdout,
             stderr,
             decoded: 0,
@@ -166,11 +249,28 @@ impl VideoSource {
         (status, tail)
     }
 
-    /// The outcome once ffmpeg's output has ended after `partial` bytes of a frame.
-    fn end_of_output(&mut self, partial: usize) -> Option<SourceError> {
+    /// The outcome once ffmpeg's output has ended after `partial` bytes of a frame, the last
+    /// read having waited `waited`.
+    fn end_of_output(&mut self, partial: usize, waited: Duration) -> Option<SourceError> {
         let (status, tail) = self.finish(false);
         let decoded = self.decoded;
         let quoted = quote_tail(&tail);
+        if self.child.is_killed() {
+            return Some(stopped_err(&self.path, &format!("after {decoded} frames")));
+        }
+        // ffmpeg ends a timed-out read like the end of the input (status 0) or with an error;
+        // either way it was the source going quiet.
+        if let Some(t) = self.timeout
+            && (waited >= t || looks_timed_out(&tail))
+        {
+            return Some(video_err(
+                &self.path,
+                format!(
+                    "{} after {decoded} frames{quoted}",
+                    stalled(t, "ffmpeg gave up")
+                ),
+            ));
+        }
         match status {
             Some(Err(e)) => {
                 return Some(video_err(
@@ -261,6 +361,7 @@ impl Iterator for VideoSource {
             return None;
         };
         let mut bytes = vec![0u8; self.frame_bytes];
+        let started = Instant::now();
         match read_full(stdout, &mut bytes) {
             Ok(n) if n == self.frame_bytes => {
                 let frame = self.frame(bytes);
@@ -273,7 +374,7 @@ impl Iterator for VideoSource {
             }
             Ok(n) => {
                 self.done = true;
-                self.end_of_output(n).map(Err)
+                self.end_of_output(n, started.elapsed()).map(Err)
             }
             Err(e) => {
                 self.done = true;
@@ -348,6 +449,49 @@ fn quote_tail(text: &str) -> String {
 fn looks_truncated(stderr: &str) -> bool {
     let lower = stderr.to_ascii_lowercase();
     TRUNCATION_MARKERS.iter().any(|m| lower.contains(m))
+}
+
+fn looks_timed_out(stderr: &str) -> bool {
+    let lower = stderr.to_ascii_lowercase();
+    TIMEOUT_MARKERS.iter().any(|m| lower.contains(m))
+}
+
+/// `source.network_timeout_s` as a duration; `None` for 0 (no timeout).
+fn network_timeout(seconds: f64) -> Option<Duration> {
+    (seconds > 0.0).then(|| Duration::try_from_secs_f64(seconds).unwrap_or(Duration::MAX))
+}
+
+/// ffmpeg/ffprobe input options (before the input) for a network I/O timeout on `url`. The rtsp
+/// demuxer opens its own connections, which the generic protocol option `-rw_timeout` does not
+/// reach; it has its own `-timeout` (socket I/O, microseconds; ffmpeg >= 5: before that `-timeout`
+/// meant listening for a connection, and `-stimeout` was the socket timeout).
+fn timeout_options(url: &str, timeout: Option<Duration>) -> Vec<String> {
+    let Some(t) = timeout else {
+        return Vec::new();
+    };
+    // Whole microseconds, at least 1 (0 would mean no timeout to ffmpeg).
+    let micros = t.as_micros().clamp(1, i64::MAX as u128).to_string();
+    let scheme = url
+        .split_once("://")
+        .map(|(s, _)| s.to_ascii_lowercase())
+        .unwrap_or_default();
+    let option = match scheme.as_str() {
+        "rtsp" | "rtsps" => "-timeout",
+        _ => "-rw_timeout",
+    };
+    vec![option.to_string(), micros]
+}
+
+/// "the source stalled: no data for T s (source.network_timeout_s), WHAT".
+fn stalled(t: Duration, what: &str) -> String {
+    format!(
+        "the source stalled: no data for {} s (source.network_timeout_s), {what}",
+        t.as_secs_f64()
+    )
+}
+
+fn stopped_err(path: &Path, when: &str) -> SourceError {
+    video_err(path, format!("stopped {when} (ffmpeg was killed)"))
 }
 
 fn video_err(path: &Path, message: String) -> SourceError {
@@ -434,19 +578,64 @@ struct ProbeFormat {
     duration: Option<String>,
 }
 
-fn probe(path: &Path, input: &std::ffi::OsStr, ffprobe: &str) -> Result<Probe, SourceError> {
-    let out = Command::new(ffprobe)
+fn probe(
+    path: &Path,
+    input: &std::ffi::OsStr,
+    ffprobe: &str,
+    input_opts: &[String],
+    timeout: Option<Duration>,
+    kill: &KillHandle,
+) -> Result<Probe, SourceError> {
+    let started = Instant::now();
+    let mut child = Command::new(ffprobe)
         .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
         // Durations too: containers without nb_frames (mkv, webm) still state one, so a cut
         // file can be told from a short one.
         .arg("stream=width,height,nb_frames,r_frame_rate,avg_frame_rate,duration:format=duration")
         .args(["-of", "json"])
+        .args(input_opts)
         .arg(input)
         .stdin(Stdio::null())
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .map_err(|e| spawn_err(ffprobe, path, e))?;
-    if !out.status.success() {
-        let stderr = String::from_utf8_lossy(&out.stderr);
+    let (stdout, stderr) = (child.stdout.take(), child.stderr.take());
+    if !kill.hold(child) {
+        return Err(stopped_err(path, "before ffprobe started"));
+    }
+    // Both pipes are read at once so neither can fill and block ffprobe; `kill` ends both.
+    let (out, stderr) = std::thread::scope(|scope| {
+        let err = stderr.map(|s| {
+            std::thread::Builder::new()
+                .name("ffprobe-stderr".into())
+                .spawn_scoped(scope, move || drain_tail(s))
+        });
+        let mut out = Vec::new();
+        let read = stdout.map_or(Ok(0), |mut s| s.read_to_end(&mut out));
+        let stderr = match err {
+            Some(Ok(h)) => h.join().unwrap_or_default(),
+            Some(Err(e)) => format!("cannot start stderr reader: {e}"),
+            None => String::new(),
+        };
+        (read.map(|_| out), stderr)
+    });
+    let status = kill.take().map(|mut child| {
+        if out.is_err() {
+            let _ = child.kill();
+        }
+        child.wait()
+    });
+    if kill.is_killed() {
+        return Err(stopped_err(path, "while probing"));
+    }
+    let out = out.map_err(|e| video_err(path, format!("cannot read ffprobe's output: {e}")))?;
+    let status = match status {
+        Some(Ok(s)) => s,
+        Some(Err(e)) => return Err(video_err(path, format!("cannot wait for ffprobe: {e}"))),
+        None => return Err(video_err(path, "ffprobe's process went missing".into())),
+    };
+    if !status.success() {
         // ffprobe prefixes its messages with the URL we gave it; the error names the file already.
         let prefix = format!("{}: ", input.to_string_lossy());
         let last = stderr
@@ -454,6 +643,15 @@ fn probe(path: &Path, input: &std::ffi::OsStr, ffprobe: &str) -> Result<Probe, S
             .map(|l| l.trim().trim_start_matches(prefix.as_str()))
             .rfind(|l| !l.is_empty())
             .unwrap_or("no message");
+        // A stalled rtsp server makes ffprobe say "Invalid data found", so the wait counts too.
+        if let Some(t) = timeout
+            && (started.elapsed() >= t || looks_timed_out(&stderr))
+        {
+            return Err(video_err(
+                path,
+                stalled(t, &format!("ffprobe gave up: {last}")),
+            ));
+        }
         return Err(video_err(
             path,
             format!(
@@ -462,7 +660,7 @@ fn probe(path: &Path, input: &std::ffi::OsStr, ffprobe: &str) -> Result<Probe, S
             ),
         ));
     }
-    parse_probe(&String::from_utf8_lossy(&out.stdout)).map_err(|m| video_err(path, m))
+    parse_probe(&String::from_utf8_lossy(&out)).map_err(|m| video_err(path, m))
 }
 
 fn parse_probe(json: &str) -> Result<Probe, String> {
@@ -579,6 +777,59 @@ mod tests {
         let quoted = quote_tail("a\n\n b \nc\n");
         assert_eq!(quoted, ": a; b; c");
         assert_eq!(quote_tail("\n"), "");
+    }
+
+    #[test]
+    fn timeout_options_per_scheme() {
+        let t = Some(Duration::from_millis(1500));
+        assert_eq!(
+            timeout_options("rtsp://cam/live", t),
+            ["-timeout", "1500000"]
+        );
+        assert_eq!(
+            timeout_options("RTSPS://cam/live", t),
+            ["-timeout", "1500000"]
+        );
+        for url in [
+            "http://cam/x.ts",
+            "tcp://1.2.3.4:5",
+            "udp://@:1234",
+            "rtmp://h/app",
+        ] {
+            assert_eq!(timeout_options(url, t), ["-rw_timeout", "1500000"], "{url}");
+        }
+        assert!(timeout_options("http://cam/x.ts", None).is_empty());
+        assert_eq!(
+            timeout_options("http://x", Some(Duration::from_nanos(10))),
+            ["-rw_timeout", "1"]
+        );
+        assert_eq!(network_timeout(0.0), None);
+        assert_eq!(network_timeout(2.5), Some(Duration::from_millis(2500)));
+        assert_eq!(network_timeout(1e300), Some(Duration::MAX));
+        assert!(looks_timed_out("http://x/y.ts: Connection timed out\n"));
+        assert!(!looks_timed_out("Invalid data found when processing input"));
+        assert!(!looks_timed_out(
+            "Connection to tcp://127.0.0.1:1?timeout=1000000 failed: Connection refused"
+        ));
+        assert!(stalled(Duration::from_secs(10), "x").contains("no data for 10 s"));
+    }
+
+    #[test]
+    fn kill_handle_kills_held_and_later_children() {
+        let Ok(child) = Command::new("sleep").arg("30").spawn() else {
+            return; // no `sleep` here
+        };
+        let kill = KillHandle::new();
+        assert!(kill.hold(child));
+        let started = Instant::now();
+        kill.kill();
+        let status = kill.take().unwrap().wait().unwrap();
+        assert!(!status.success());
+        assert!(started.elapsed() < Duration::from_secs(10));
+        assert!(kill.is_killed());
+        let later = Command::new("sleep").arg("30").spawn().unwrap();
+        assert!(!kill.hold(later), "a child started after kill dies at once");
+        assert!(kill.take().is_none());
     }
 
     #[test]
