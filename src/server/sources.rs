@@ -3,7 +3,10 @@
 //! real time (`pace: realtime`, a full queue follows `server.limits.overflow`) or as fast as the
 //! pipeline takes frames (`pace: max`, the source waits: nothing is dropped). A source that fails
 //! or ends is reported in the stream's state and in a `source` message; live URLs are retried
-//! with exponential backoff. Nothing here can take the process down.
+//! with exponential backoff. A live URL that stops sending ends its pass after
+//! `source.network_timeout_s` (ffmpeg's I/O timeout) and is retried like any failure; deleting
+//! the stream or stopping the service kills its ffmpeg at once (a watchdog per pass), so a reader
+//! blocked on a stalled source never holds either up. Nothing here can take the process down.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -15,6 +18,9 @@ use super::error::ApiError;
 use super::streams::{Incoming, Pace, SourceStatus, Stream};
 use super::{App, Phase};
 use crate::source::{self, FrameSource, KillHandle, VideoSource};
+
+/// How often a pass's watchdog checks whether its stream or the service has stopped.
+const WATCHDOG_PERIOD: Duration = Duration::from_millis(100);
 
 /// URL schemes read as live streams (retried with backoff; ffmpeg reads them directly).
 pub const LIVE_SCHEMES: &[&str] = &[
@@ -53,10 +59,10 @@ pub fn check_url(url: &str) -> Result<(), ApiError> {
     Ok(())
 }
 
-fn open(url: &str, app: &App) -> Result<Box<dyn FrameSource>, String> {
+fn open(url: &str, app: &App, kill: &KillHandle) -> Result<Box<dyn FrameSource>, String> {
     let cfg = &app.config.source;
     if is_live(url) {
-        return VideoSource::open_url(url, cfg, KillHandle::new())
+        return VideoSource::open_url(url, cfg, kill.clone())
             .map(|s| Box::new(s) as Box<dyn FrameSource>)
             .map_err(|e| e.to_string());
     }
@@ -97,11 +103,50 @@ enum PassEnd {
     Failed(u64, String),
 }
 
+/// Kills a pass's ffprobe/ffmpeg once the stream or the service stops, for as long as it lives:
+/// the reader may be blocked in ffprobe or in `next()` on a source that sends nothing.
+struct Watchdog {
+    _done: tokio::sync::oneshot::Sender<()>,
+}
+
+impl Watchdog {
+    fn start(
+        app: &Arc<App>,
+        stream: &Arc<Stream>,
+        handle: &tokio::runtime::Handle,
+        kill: KillHandle,
+    ) -> Self {
+        let (done, mut done_rx) = tokio::sync::oneshot::channel::<()>();
+        let (app, stream) = (app.clone(), stream.clone());
+        handle.spawn(async move {
+            let mut tick = tokio::time::interval(WATCHDOG_PERIOD);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tokio::select! {
+                    // The pass ended (its guard dropped): nothing to watch.
+                    _ = &mut done_rx => return,
+                    _ = tick.tick() => {
+                        if stopped(&app, &stream) {
+                            kill.kill();
+                            return;
+                        }
+                    }
+                }
+            }
+        });
+        Self { _done: done }
+    }
+}
+
 /// One pass over the source: open it, push its frames until it ends, fails or is stopped.
 fn pass(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Handle) -> PassEnd {
     let spec = stream.spec.source.as_ref().expect("a stream with a source");
-    let mut src = match open(&spec.url, app) {
+    let kill = KillHandle::new();
+    let _watchdog = Watchdog::start(app, stream, handle, kill.clone());
+    let mut src = match open(&spec.url, app, &kill) {
         Ok(s) => s,
+        // Killed by the watchdog while probing.
+        Err(_) if stopped(app, stream) => return PassEnd::Stopped,
         Err(e) => return PassEnd::Failed(0, e),
     };
     set_status(app, stream, "running", None, None);
@@ -115,6 +160,8 @@ fn pass(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Handle) -
         }
         let t = Instant::now();
         let frame = match src.next() {
+            // Killed by the watchdog (or ended just as the stream stopped): not a failure.
+            None | Some(Err(_)) if stopped(app, stream) => return PassEnd::Stopped,
             None => return PassEnd::Ended(n),
             Some(Err(e)) => return PassEnd::Failed(n, e.to_string()),
             Some(Ok(f)) => f,
