@@ -1,14 +1,20 @@
 //! Server-side sources (real thermal video through ffmpeg, broken files, failing live URLs with
-//! backoff), WebSocket ingest with the drop_oldest policy, and `uavtrack replay`.
+//! backoff, live URLs that stall), WebSocket ingest with the drop_oldest policy, and
+//! `uavtrack replay`.
 
 mod common;
 
+use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
 use common::server::*;
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::TcpListener;
 use tokio_tungstenite::connect_async;
 use tokio_tungstenite::tungstenite::Message;
 
@@ -320,4 +326,315 @@ async fn replay_command_pushes_a_real_video() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("401"));
     server.shutdown().await.unwrap();
+}
+
+/// A `seconds` long, 10 fps, 64x48 MPEG-TS clip made by ffmpeg (like `write_dets`' frames).
+fn make_ts_clip(dir: &Path, seconds: u32) -> Vec<u8> {
+    let out = dir.join(format!("clip{seconds}.ts"));
+    let o = Command::new("ffmpeg")
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc=size=64x48:rate=10",
+        ])
+        .args(["-t", &seconds.to_string(), "-f", "mpegts"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read(out).unwrap()
+}
+
+/// An HTTP server standing in for a camera that stalls: each GET is answered with a 200 header
+/// and the first half of `clip`, then the connection is held open without another byte (the
+/// first `full` connections get the whole clip and are closed instead).
+struct StallServer {
+    url: String,
+    accepted: Arc<AtomicUsize>,
+    /// Connections the client (ffprobe/ffmpeg) closed while they were held.
+    closed: tokio::sync::mpsc::UnboundedReceiver<Instant>,
+}
+
+impl StallServer {
+    async fn start(clip: Vec<u8>, full: usize) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let url = format!("http://{}/x.ts", listener.local_addr().unwrap());
+        let accepted = Arc::new(AtomicUsize::new(0));
+        let (tx, closed) = tokio::sync::mpsc::unbounded_channel();
+        let (clip, count) = (Arc::new(clip), accepted.clone());
+        tokio::spawn(async move {
+            while let Ok((mut sock, _)) = listener.accept().await {
+                let n = count.fetch_add(1, Ordering::SeqCst);
+                let (clip, tx) = (clip.clone(), tx.clone());
+                tokio::spawn(async move {
+                    let mut req = Vec::new();
+                    let mut buf = [0u8; 1024];
+                    while !req.windows(4).any(|w| w == b"\r\n\r\n") {
+                        match sock.read(&mut buf).await {
+                            Ok(0) | Err(_) => return,
+                            Ok(k) => req.extend_from_slice(&buf[..k]),
+                        }
+                    }
+                    let head =
+                        "HTTP/1.1 200 OK\r\nContent-Type: video/mp2t\r\nConnection: close\r\n\r\n";
+                    let body = if n < full {
+                        &clip[..]
+                    } else {
+                        &clip[..clip.len() / 2]
+                    };
+                    if sock.write_all(head.as_bytes()).await.is_err()
+                        || sock.write_all(body).await.is_err()
+                    {
+                        return;
+                    }
+                    if n < full {
+                        let _ = sock.shutdown().await;
+                        return;
+                    }
+                    // Held: nothing more is sent; the client closing it is reported.
+                    loop {
+                        match sock.read(&mut buf).await {
+                            Ok(0) | Err(_) => break,
+                            Ok(_) => {}
+                        }
+                    }
+                    let _ = tx.send(Instant::now());
+                });
+            }
+        });
+        Self {
+            url,
+            accepted,
+            closed,
+        }
+    }
+
+    async fn wait_accepted(&self, n: usize) {
+        for _ in 0..1000 {
+            if self.accepted.load(Ordering::SeqCst) >= n {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        panic!("the source never connected {n} times");
+    }
+
+    /// Waits up to `within` for a held connection to be closed by the client.
+    async fn expect_closed(&mut self, within: Duration, what: &str) {
+        match tokio::time::timeout(within, self.closed.recv()).await {
+            Ok(Some(_)) => {}
+            _ => panic!("{what}: the held connection was not closed within {within:?}"),
+        }
+    }
+}
+
+async fn source_of(c: &reqwest::Client, base: &str, id: &str) -> Value {
+    let v: Value = c
+        .get(format!("{base}/v1/streams/{id}"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    v["source"].clone()
+}
+
+/// Waits until the stream's source status (read from the server's own state, so it works after
+/// the stream is deleted) is `status`.
+async fn wait_status(server: &uavtrack::server::Server, id: &str, status: &str, within: Duration) {
+    let stream = server.app.stream(id).unwrap();
+    wait_stream_status(&stream, status, within).await;
+}
+
+async fn wait_stream_status(
+    stream: &uavtrack::server::streams::Stream,
+    status: &str,
+    within: Duration,
+) {
+    let end = Instant::now() + within;
+    loop {
+        let now = stream
+            .source_status
+            .lock()
+            .unwrap()
+            .as_ref()
+            .map(|s| s.status);
+        if now == Some(status) {
+            return;
+        }
+        assert!(
+            Instant::now() < end,
+            "source status is {now:?}, not {status} after {within:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stalled_live_source_times_out_and_is_retried() {
+    if !common::have_ffmpeg() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let camera = StallServer::start(make_ts_clip(tmp.path(), 3), 0).await;
+    let server = start(&[
+        "source.network_timeout_s=1",
+        "server.sources.backoff_initial_s=0.2",
+        "server.sources.backoff_max_s=0.2",
+    ])
+    .await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let dets = write_dets(tmp.path(), "clip", 30);
+    create_stream(
+        &c,
+        &base,
+        &dets,
+        json!({"id": "stall", "source": camera.url, "pace": "max"}),
+    )
+    .await;
+    // ffprobe waits the 1 s timeout for more than half a clip, then ffmpeg decodes the half it
+    // gets and gives up 1 s after the data stops.
+    let started = Instant::now();
+    let mut last = Value::Null;
+    while last["status"] != "retrying" {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "the stall was never detected: {last}"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        last = source_of(&c, &base, "stall").await;
+    }
+    let message = last["message"].as_str().unwrap_or_default();
+    assert!(
+        message.contains("stalled") && message.contains("no data for 1 s"),
+        "{last}"
+    );
+    assert!(
+        message.contains(&camera.url),
+        "the message names the URL: {last}"
+    );
+    assert!(
+        last["frames"].as_u64().unwrap() > 0,
+        "frames before the stall were processed: {last}"
+    );
+    // Retried: another pass connects again.
+    let before = camera.accepted.load(Ordering::SeqCst);
+    camera.wait_accepted(before + 1).await;
+    server.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn deleting_a_stalled_source_kills_ffmpeg_at_once() {
+    if !common::have_ffmpeg() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    // 20 s: ffmpeg's half (10 s) is more than its stream analysis reads (5 s), so it decodes
+    // frames before it blocks.
+    let clip = make_ts_clip(tmp.path(), 20);
+    let dets = write_dets(tmp.path(), "clip", 200);
+    // No timeout: only the kill can end a read of a stalled source.
+    let server = start(&["source.network_timeout_s=0"]).await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+
+    // ffprobe gets the whole clip; ffmpeg gets half and then nothing: blocked in `next()`.
+    let mut camera = StallServer::start(clip.clone(), 1).await;
+    create_stream(
+        &c,
+        &base,
+        &dets,
+        json!({"id": "read", "source": camera.url, "pace": "max"}),
+    )
+    .await;
+    let stream = server.app.stream("read").unwrap();
+    let started = Instant::now();
+    while source_of(&c, &base, "read").await["frames"]
+        .as_u64()
+        .unwrap_or(0)
+        < 5
+    {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "no frames arrived"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    wait_status(&server, "read", "running", Duration::from_secs(1)).await;
+    let t = Instant::now();
+    let r = c
+        .delete(format!("{base}/v1/streams/read"))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success(), "{}", r.status());
+    assert!(
+        t.elapsed() < Duration::from_secs(2),
+        "DELETE took {:?}",
+        t.elapsed()
+    );
+    camera
+        .expect_closed(Duration::from_secs(2), "reading ffmpeg")
+        .await;
+    // The pass ended as stopped (not failed): ffmpeg was reaped and the reader is gone.
+    wait_stream_status(&stream, "stopped", Duration::from_secs(2)).await;
+
+    // A stall while ffprobe is still probing (half of a 3 s clip is too little for it): deleting
+    // kills ffprobe, and no ffmpeg follows.
+    let mut camera = StallServer::start(make_ts_clip(tmp.path(), 3), 0).await;
+    create_stream(
+        &c,
+        &base,
+        &dets,
+        json!({"id": "probe", "source": camera.url}),
+    )
+    .await;
+    let stream = server.app.stream("probe").unwrap();
+    camera.wait_accepted(1).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let r = c
+        .delete(format!("{base}/v1/streams/probe"))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success(), "{}", r.status());
+    camera
+        .expect_closed(Duration::from_secs(2), "probing ffprobe")
+        .await;
+    wait_stream_status(&stream, "stopped", Duration::from_secs(2)).await;
+    assert_eq!(
+        camera.accepted.load(Ordering::SeqCst),
+        1,
+        "no ffmpeg after a killed probe"
+    );
+
+    // The same when the service shuts down with a source blocked in `next()`.
+    let mut camera = StallServer::start(clip.clone(), 1).await;
+    create_stream(
+        &c,
+        &base,
+        &dets,
+        json!({"id": "shut", "source": camera.url, "pace": "max"}),
+    )
+    .await;
+    let stream = server.app.stream("shut").unwrap();
+    camera.wait_accepted(2).await;
+    wait_stream_status(&stream, "running", Duration::from_secs(10)).await;
+    let t = Instant::now();
+    server.shutdown().await.unwrap();
+    camera
+        .expect_closed(Duration::from_secs(2), "ffmpeg at shutdown")
+        .await;
+    wait_stream_status(&stream, "stopped", Duration::from_secs(2)).await;
+    assert!(
+        t.elapsed() < Duration::from_secs(10),
+        "shutdown took {:?}",
+        t.elapsed()
+    );
 }
