@@ -359,7 +359,7 @@ components:
         config:
           type: object
           description: 'Per-stream overrides of the config, by section ({"mdtc": {"det_thresh": 0.3}}) or dotted key ({"mdtc.det_thresh": 0.3}); not server.'
-        source: {type: string, description: "Video file, image folder, or rtsp:// http:// https:// rtmp:// udp:// tcp:// srt:// URL pulled by the server through ffmpeg."}
+        source: {type: string, description: "Video file, image folder, or rtsp:// http:// https:// rtmp:// udp:// tcp:// srt:// URL pulled by the server through ffmpeg. A live URL that fails, ends, or sends no data for source.network_timeout_s (a stalled camera) is retried with backoff (server.sources); the stream's source status and `source` messages say why."}
         pace: {enum: [realtime, max], description: "realtime: at the source's rate, a full queue follows server.limits.overflow; max: as fast as processed, nothing dropped."}
         loop: {type: boolean, description: "Restart a file source at its end."}
         fps: {type: number, exclusiveMinimum: 0, description: "Frame rate for realtime pacing when the source has none (image folders; default 25)."}
