@@ -17,7 +17,7 @@ use crate::config::SourceConfig;
 use crate::core::{Frame, FrameMeta};
 
 pub use images::ImageSource;
-pub use video::VideoSource;
+pub use video::{KillHandle, VideoSource};
 
 /// File extensions (lower case) read as videos.
 pub const VIDEO_EXTENSIONS: &[&str] = &[
@@ -585,6 +585,7 @@ mod tests {
             video_pixel_format: crate::config::VideoPixelFormat::Gray,
             ffmpeg: "ffmpeg".into(),
             ffprobe: "ffprobe".into(),
+            network_timeout_s: 0.0,
         };
         let blank = open_stream(&seqs[0], &cfg).unwrap();
         assert!(!blank.has_pixels());
