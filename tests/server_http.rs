@@ -559,6 +559,50 @@ async fn limits_body_frame_size_streams_detections() {
     server.shutdown().await.unwrap();
 }
 
+/// Frames being decoded count against the queue: a burst gets 429 at once instead of piling
+/// up bodies waiting for the decoders.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn frames_waiting_to_decode_count_against_the_queue() {
+    let server = start(&["server.workers=1", "server.limits.queue_depth=2"]).await;
+    let base = server.url();
+    let c = reqwest::Client::new();
+    let tmp = tempfile::tempdir().unwrap();
+    let dets = write_dets(tmp.path(), "clip", 20);
+    let id = create_stream(&c, &base, &dets, json!({})).await;
+    // Hold every decoder: admitted frames wait in decoding.
+    let decoders = server.app.decode_pool.available_permits() as u32;
+    let hold = server
+        .app
+        .decode_pool
+        .clone()
+        .acquire_many_owned(decoders)
+        .await
+        .unwrap();
+    let mut burst = tokio::task::JoinSet::new();
+    for t in 0..10u32 {
+        let req = raw_frame(&c, &base, &id, t, None, "?async=true");
+        burst.spawn(async move { req.send().await.unwrap().status().as_u16() });
+    }
+    // Eight are refused while the decoders are still held.
+    let mut refused = 0;
+    while refused < 8 {
+        let s = tokio::time::timeout(std::time::Duration::from_secs(10), burst.join_next())
+            .await
+            .expect("refusals come before any decode")
+            .unwrap()
+            .unwrap();
+        assert_eq!(s, 429);
+        refused += 1;
+    }
+    drop(hold);
+    let mut rest = Vec::new();
+    while let Some(s) = burst.join_next().await {
+        rest.push(s.unwrap());
+    }
+    assert_eq!(rest, [202, 202]);
+    server.shutdown().await.unwrap();
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn full_queue_answers_429_with_retry_after_and_loses_nothing_accepted() {
     let server = start(&["server.workers=1", "server.limits.queue_depth=2"]).await;

@@ -261,11 +261,12 @@ async fn ingest_one(
     if let IdCheck::Retry(rx) = stream.check_id(frame_id, hash)? {
         return Ok((Accepted::Retry, rx));
     }
-    // Refuse before decoding when the queue is full: overload costs no decode work.
-    if stream.is_full() {
+    // Refuse before decoding when the queue (with the frames being decoded) is full: overload
+    // costs no decode work, and bodies held for decoding are bounded by the queue depth.
+    let Some(_room) = stream.reserve() else {
         app.metrics.dropped(stream.id(), "queue_full", 1);
         return Err(stream.queue_full_error());
-    }
+    };
     let (frame, took) = decode_frame(app, desc, body, timestamp).await?;
     let (id, rx) = stream.accept(
         app,

@@ -111,6 +111,15 @@ pub enum IdCheck {
     Retry(watch::Receiver<Option<Outcome>>),
 }
 
+/// Room held in a stream's queue while a frame decodes (see [`Stream::reserve`]).
+pub struct Reservation<'a>(&'a Stream);
+
+impl Drop for Reservation<'_> {
+    fn drop(&mut self) {
+        self.0.decoding.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
 /// Source status shown in the stream's state.
 #[derive(Debug, Clone, Default)]
 pub struct SourceStatus {
@@ -127,6 +136,9 @@ pub struct Stream {
     queued: Notify,
     space: Notify,
     depth: usize,
+    /// HTTP/WebSocket frames past the queue check and being decoded: they count against `depth`,
+    /// so a burst cannot pile decodes (and bodies held for them) beyond the queue's room.
+    decoding: AtomicUsize,
     closed: AtomicBool,
     busy: AtomicBool,
     idle: Notify,
@@ -154,9 +166,17 @@ impl Stream {
         self.queue.lock().expect("queue lock").len()
     }
 
-    /// Whether the queue is full now (a cheap check before decoding; `accept` decides).
-    pub fn is_full(&self) -> bool {
-        self.queue_len() >= self.depth
+    /// Reserves room for a frame about to be decoded, or `None` when the waiting and decoding
+    /// frames already fill the queue (refused before any decode work). The room is given back
+    /// when the reservation drops, after `accept` queued the frame (or decoding failed).
+    pub fn reserve(&self) -> Option<Reservation<'_>> {
+        let q = self.queue.lock().expect("queue lock");
+        let decoding = self.decoding.load(Ordering::SeqCst);
+        if q.len() + decoding >= self.depth {
+            return None;
+        }
+        self.decoding.fetch_add(1, Ordering::SeqCst);
+        Some(Reservation(self))
     }
 
     /// The 429 answer of a full queue.
@@ -767,6 +787,7 @@ pub async fn create(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, ApiErro
         queued: Notify::new(),
         space: Notify::new(),
         depth: limits.queue_depth,
+        decoding: AtomicUsize::new(0),
         closed: AtomicBool::new(false),
         busy: AtomicBool::new(false),
         idle: Notify::new(),
