@@ -9,10 +9,14 @@ COPY Cargo.toml Cargo.lock ./
 COPY src ./src
 COPY config ./config
 COPY api ./api
+# Cargo reads every target the manifest declares, benches and the load-generator example too.
+COPY benches ./benches
+COPY benchmarks/service_bench.rs ./benchmarks/
 RUN cargo build --release --locked && strip target/release/uavtrack
 
 FROM python:3.12-slim-bookworm AS onnxruntime
-ARG ORT_VERSION=1.22.0
+# The version the project is tested with (scripts/setup.sh); ort's api-31 needs >= 1.31.
+ARG ORT_VERSION=1.32.0
 RUN pip download --no-deps --only-binary=:all: --dest /wheel "onnxruntime==${ORT_VERSION}" \
  && python -c "import glob, zipfile; z = zipfile.ZipFile(glob.glob('/wheel/*.whl')[0]); [z.extract(n, '/ort') for n in z.namelist() if '/capi/libonnxruntime.so' in n]" \
  && mkdir -p /out && cp /ort/onnxruntime/capi/libonnxruntime.so* /out/
@@ -32,5 +36,6 @@ WORKDIR /var/lib/uavtrack
 EXPOSE 8080
 # Tokens: set UAVTRACK_TOKENS (comma-separated) to require bearer auth on /v1.
 ENTRYPOINT ["uavtrack"]
-CMD ["serve", "--bind", "0.0.0.0:8080"]
+# The bundled models (the default detector uavdet_ir) live in /opt/uavtrack/models.
+CMD ["serve", "--bind", "0.0.0.0:8080", "--set", "onnx.models_dir=\"/opt/uavtrack/models\""]
 HEALTHCHECK --interval=10s --timeout=3s CMD ["/bin/sh", "-c", "exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /healthz HTTP/1.0\\r\\n\\r\\n' >&3 && grep -q ok <&3"]

@@ -1,7 +1,9 @@
 //! What can be checked of `docker/` without a Docker engine: the Prometheus config passes
 //! `promtool check config`, the Grafana dashboard parses and every metric it queries exists in a
 //! real scrape, and a real Prometheus server (Debian `prometheus`) scrapes a running uavtrack and
-//! answers queries for its series. Everything listens on 127.0.0.1 and is stopped.
+//! answers queries for its series; the Dockerfile's build stage holds every file cargo needs to
+//! read the manifest, its ONNX Runtime is the tested version and the image finds its models.
+//! Everything listens on 127.0.0.1 and is stopped.
 
 mod common;
 
@@ -113,6 +115,76 @@ fn compose_and_dockerfile_name_what_they_use() {
         let _: serde_yaml::Value =
             serde_yaml::from_str(&std::fs::read_to_string(docker(f)).unwrap()).unwrap();
     }
+}
+
+/// The `COPY SRC DEST` sources of the Dockerfile stage that starts with `FROM {image}`.
+fn stage_copies(dockerfile: &str, image: &str) -> Vec<String> {
+    let stage = dockerfile
+        .split("\nFROM ")
+        .find(|s| s.starts_with(image) || s.starts_with(&format!("FROM {image}")))
+        .unwrap_or_else(|| panic!("no stage FROM {image}"));
+    stage
+        .lines()
+        .filter_map(|l| l.strip_prefix("COPY "))
+        .filter(|l| !l.starts_with("--from"))
+        .flat_map(|l| {
+            let parts: Vec<&str> = l.split_whitespace().collect();
+            parts[..parts.len() - 1]
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Cargo reads every target the manifest declares (benches, examples) before building: the
+/// build stage must copy them all. Checked by giving cargo exactly that context.
+#[test]
+fn dockerfile_build_stage_has_what_cargo_needs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dockerfile = std::fs::read_to_string(docker("Dockerfile")).unwrap();
+    let ctx = tempfile::tempdir().unwrap();
+    for src in stage_copies(&dockerfile, "rust:") {
+        let (from, to) = (root.join(&src), ctx.path().join(&src));
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        let ok = Command::new("cp")
+            .arg("-r")
+            .arg(&from)
+            .arg(&to)
+            .status()
+            .unwrap();
+        assert!(ok.success(), "COPY {src}: not in the repository");
+    }
+    // A bin that does not exist: cargo parses the manifest (and every target path), then stops
+    // before compiling anything.
+    let out = Command::new(env!("CARGO"))
+        .args(["check", "--offline", "--locked", "--bin", "no-such-bin"])
+        .current_dir(ctx.path())
+        .env("CARGO_TARGET_DIR", ctx.path().join("target"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no bin target named"),
+        "cargo could not read the manifest from the build stage's files:\n{err}"
+    );
+    // The ONNX Runtime the image fetches is the one scripts/setup.sh installs (and tests use).
+    let setup = std::fs::read_to_string(root.join("scripts/setup.sh")).unwrap();
+    let version = |text: &str, key: &str| {
+        text.lines()
+            .find_map(|l| {
+                l.split_once(key)
+                    .map(|(_, v)| v.trim_matches(['"', ' ']).to_string())
+            })
+            .unwrap_or_else(|| panic!("{key} not found"))
+    };
+    assert_eq!(
+        version(&dockerfile, "ARG ORT_VERSION="),
+        version(&setup, "ORT_WHEEL=\"onnxruntime==")
+    );
+    // The default detector's folder: copied where the command points onnx.models_dir.
+    assert!(dockerfile.contains("COPY models /opt/uavtrack/models"));
+    assert!(dockerfile.contains(r#"onnx.models_dir=\"/opt/uavtrack/models\""#));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
