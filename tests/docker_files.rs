@@ -210,14 +210,7 @@ async fn dashboard_metrics_exist_and_a_real_prometheus_scrapes_them() {
     for t in 0..3 {
         raw_frame(&c, &base, &id, t, None, "").send().await.unwrap();
     }
-    let scrape = c
-        .get(format!("{base}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let scrape = get_text(&c, format!("{base}/metrics")).await;
     let present: BTreeSet<String> = scrape
         .lines()
         .filter(|l| !l.starts_with('#') && !l.is_empty())

@@ -221,14 +221,7 @@ async fn slow_subscriber_skips_counted_and_told_while_ingest_goes_on() {
     }
     assert!(lag_messages > 0 && missed > 0, "the slow subscriber lagged");
     assert_eq!(seen + missed, n, "seen {seen} + missed {missed}");
-    let metrics = c
-        .get(format!("{base}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let metrics = get_text(&c, format!("{base}/metrics")).await;
     let line = format!("uavtrack_ws_lagged_messages_total{{stream=\"{id}\"}} {missed}");
     assert!(metrics.contains(&line), "{line} not in metrics");
     server.shutdown().await.unwrap();

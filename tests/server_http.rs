@@ -14,14 +14,7 @@ async fn streams_lifecycle_and_sync_results() {
     let tmp = tempfile::tempdir().unwrap();
     let dets = write_dets(tmp.path(), "clip", 10);
 
-    let v: Value = c
-        .get(format!("{base}/healthz"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = get_json(&c, format!("{base}/healthz")).await;
     assert_eq!(v["status"], "ok");
     let r = c.get(format!("{base}/readyz")).send().await.unwrap();
     assert_eq!(r.status(), 200);
@@ -34,14 +27,7 @@ async fn streams_lifecycle_and_sync_results() {
     )
     .await;
     assert_eq!(id, "cam1");
-    let v: Value = c
-        .get(format!("{base}/v1/streams/cam1"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = get_json(&c, format!("{base}/v1/streams/cam1")).await;
     assert_eq!(
         v["config"]["mdtc"]["det_thresh"].as_f64().unwrap(),
         0.3f32 as f64
@@ -89,14 +75,7 @@ async fn streams_lifecycle_and_sync_results() {
     );
     let mut processed = 0;
     for _ in 0..200 {
-        let v: Value = c
-            .get(format!("{base}/v1/streams/cam1"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let v: Value = get_json(&c, format!("{base}/v1/streams/cam1")).await;
         processed = v["stats"]["processed"].as_u64().unwrap();
         if processed == 3 {
             break;
@@ -105,14 +84,7 @@ async fn streams_lifecycle_and_sync_results() {
     }
     assert_eq!(processed, 3);
 
-    let v: Value = c
-        .get(format!("{base}/v1/streams"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = get_json(&c, format!("{base}/v1/streams")).await;
     assert_eq!(v["streams"].as_array().unwrap().len(), 1);
     let r = c
         .delete(format!("{base}/v1/streams/cam1"))
@@ -150,13 +122,7 @@ async fn frame_ids_gaps_conflicts_and_retries() {
     let dets = write_dets(tmp.path(), "clip", 10);
     let id = create_stream(&c, &base, &dets, json!({})).await;
 
-    let first: Value = raw_frame(&c, &base, &id, 0, Some(5), "")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let first: Value = raw_frame(&c, &base, &id, 0, Some(5), "").send_json().await;
     assert_eq!(first["frame_id"], 5, "the first frame may start anywhere");
     // An exact retry returns the cached result.
     let r = raw_frame(&c, &base, &id, 0, Some(5), "")
@@ -196,21 +162,9 @@ async fn frame_ids_gaps_conflicts_and_retries() {
         "frame_id_conflict",
     )
     .await;
-    let next: Value = raw_frame(&c, &base, &id, 1, Some(6), "")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let next: Value = raw_frame(&c, &base, &id, 1, Some(6), "").send_json().await;
     assert_eq!(next["frame_id"], 6);
-    let auto: Value = raw_frame(&c, &base, &id, 1, None, "")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let auto: Value = raw_frame(&c, &base, &id, 1, None, "").send_json().await;
     assert_eq!(auto["frame_id"], 7);
     server.shutdown().await.unwrap();
 }
@@ -466,14 +420,7 @@ async fn malformed_input_gets_json_errors_and_the_stream_keeps_working() {
     let v: Value = r.json().await.unwrap();
     assert_eq!(v["frame_id"], 0);
     assert_eq!(v["absent"], false);
-    let v: Value = c
-        .get(format!("{base}/v1/streams/{id}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = get_json(&c, format!("{base}/v1/streams/{id}")).await;
     assert!(
         v["stats"]["dropped"]["decode_error"].as_u64().unwrap() >= 8,
         "{v}"
@@ -531,16 +478,9 @@ async fn limits_body_frame_size_streams_detections() {
         .unwrap();
     expect_error(r, 413, "frame_too_large").await;
     // Detections per frame: the best 3 of 20 reach the tracker.
-    let v: Value = raw(40, 40).send().await.unwrap().json().await.unwrap();
+    let v: Value = raw(40, 40).send_json().await;
     assert_eq!(v["detections"], 3, "{v}");
-    let metrics = c
-        .get(format!("{base}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let metrics = get_text(&c, format!("{base}/metrics")).await;
     assert!(
         metrics.contains(&format!(
             "uavtrack_detections_truncated_total{{stream=\"{id}\"}} 17"
@@ -650,14 +590,7 @@ async fn full_queue_answers_429_with_retry_after_and_loses_nothing_accepted() {
     // Every accepted frame is processed; the refused ones are counted.
     let mut v = Value::Null;
     for _ in 0..200 {
-        v = c
-            .get(format!("{base}/v1/streams/{id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        v = get_json(&c, format!("{base}/v1/streams/{id}")).await;
         if v["stats"]["processed"] == 3 {
             break;
         }

@@ -89,14 +89,7 @@ async fn metrics_cover_the_pipeline_with_bounded_labels() {
         .send()
         .await
         .unwrap();
-    let text = c
-        .get(format!("{base}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = get_text(&c, format!("{base}/metrics")).await;
     assert!(!text.contains("stream=\"m1\""));
     server.shutdown().await.unwrap();
 }
@@ -163,12 +156,8 @@ async fn default_model_is_loaded_before_ready_and_runs_on_real_frames() {
             .post(format!("{base}/v1/streams/ir/frames"))
             .header("content-type", "image/jpeg")
             .body(jpeg)
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+            .send_json()
+            .await;
         assert_eq!(v["input_size"], json!([320, 256]), "{v}");
         assert!(v["latency_ms"]["resize"].as_f64().unwrap() > 0.0, "{v}");
         found += usize::from(v["detections"].as_u64().unwrap() > 0);
@@ -177,14 +166,7 @@ async fn default_model_is_loaded_before_ready_and_runs_on_real_frames() {
         found >= 4,
         "the drone in view was detected on {found} of 5 frames"
     );
-    let text = c
-        .get(format!("{base}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = get_text(&c, format!("{base}/metrics")).await;
     // Five inferences at the native size, from the card's figure.
     let gflops = metric(&text, "uavtrack_detector_gflops_total{stream=\"ir\"}").unwrap();
     assert!((gflops - 5.0 * 0.7232).abs() < 1e-6, "{gflops}");
@@ -216,14 +198,7 @@ async fn metrics_on_a_separate_port() {
     let server = start(&["server.metrics_bind=\"127.0.0.1:0\""]).await;
     let c = reqwest::Client::new();
     let maddr = server.metrics_addr.expect("a metrics listener");
-    let text = c
-        .get(format!("http://{maddr}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = get_text(&c, format!("http://{maddr}/metrics")).await;
     assert!(text.contains("uavtrack_workers"));
     expect_error(
         c.get(format!("{}/metrics", server.url()))

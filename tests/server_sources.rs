@@ -20,14 +20,7 @@ use tokio_tungstenite::tungstenite::Message;
 
 async fn wait_source(c: &reqwest::Client, base: &str, id: &str, status: &str) -> Value {
     for _ in 0..1500 {
-        let v: Value = c
-            .get(format!("{base}/v1/streams/{id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let v: Value = get_json(c, format!("{base}/v1/streams/{id}")).await;
         if v["source"]["status"] == status && v["stats"]["queued"] == 0 {
             return v;
         }
@@ -143,14 +136,7 @@ async fn failing_sources_are_reported_retried_and_never_crash() {
         }
     }
     assert_eq!(statuses, ["retrying", "retrying", "failed"]);
-    let metrics = c
-        .get(format!("{base}/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let metrics = get_text(&c, format!("{base}/metrics")).await;
     assert!(metrics.contains("uavtrack_source_restarts_total{stream=\"live\"} 2"));
     // The service and the streams are still there; a failed source does not stop HTTP ingest.
     assert_eq!(
@@ -257,14 +243,7 @@ async fn websocket_ingest_drop_oldest_reports_every_frame() {
             ("frame".to_string(), json!(4)),
         ]
     );
-    let v: Value = c
-        .get(format!("{base}/v1/streams/{id}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = get_json(&c, format!("{base}/v1/streams/{id}")).await;
     assert_eq!(v["stats"]["dropped"]["queue_full_oldest"], 2);
     assert_eq!(v["stats"]["processed"], 3);
     server.shutdown().await.unwrap();
@@ -305,12 +284,8 @@ async fn replay_command_pushes_a_real_video() {
     let v: Value = c
         .get(format!("{base}/v1/streams/r"))
         .bearer_auth("rtok")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .send_json()
+        .await;
     assert_eq!(v["stats"]["processed"], 12);
     assert_eq!(v["stats"]["last_frame_id"], 11);
     // Without the token the command fails, saying why.
@@ -433,14 +408,7 @@ impl StallServer {
 }
 
 async fn source_of(c: &reqwest::Client, base: &str, id: &str) -> Value {
-    let v: Value = c
-        .get(format!("{base}/v1/streams/{id}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = get_json(c, format!("{base}/v1/streams/{id}")).await;
     v["source"].clone()
 }
 

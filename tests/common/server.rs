@@ -19,6 +19,27 @@ pub async fn start(sets: &[&str]) -> Server {
     Server::start(config).await.expect("server starts")
 }
 
+/// GETs `url` and parses the JSON body (any status).
+pub async fn get_json(client: &reqwest::Client, url: impl reqwest::IntoUrl) -> serde_json::Value {
+    client.get(url).send().await.unwrap().json().await.unwrap()
+}
+
+/// GETs `url` and returns the body text (any status), e.g. a metrics scrape.
+pub async fn get_text(client: &reqwest::Client, url: impl reqwest::IntoUrl) -> String {
+    client.get(url).send().await.unwrap().text().await.unwrap()
+}
+
+/// `request.send_json().await`: sends, expects an answer, parses its JSON body (any status).
+pub trait SendJson {
+    fn send_json(self) -> impl std::future::Future<Output = serde_json::Value> + Send;
+}
+
+impl SendJson for reqwest::RequestBuilder {
+    async fn send_json(self) -> serde_json::Value {
+        self.send().await.unwrap().json().await.unwrap()
+    }
+}
+
 /// Writes `DIR/NAME.txt` with one confident detection per frame for `frames` frames: a 12x10
 /// box moving right by 2 px per frame from (10, 20), like [`frame_bytes`] draws.
 pub fn write_dets(dir: &Path, name: &str, frames: u32) -> PathBuf {
