@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # Service throughput, latency, overload and memory on real thermal frames (see service.md).
-# Usage: [DETECTOR=SPEC] bash benchmarks/service_bench.sh [SOAK_SECONDS] [SOAK_FPS]
+# Usage: [DETECTOR=SPEC] [KEEP_AWAKE=1] bash benchmarks/service_bench.sh [SOAK_SECONDS] [SOAK_FPS]
 #   DETECTOR: a model (default uavdet_ir, our detector) or `replay` (detections simulated from the
 #   labels: the service overhead alone). SOAK_SECONDS default 120 (the figure is 1800),
 #   SOAK_FPS per stream (default 30 with replay, 10 with a model: below what one core sustains).
+#   KEEP_AWAKE=1 runs a nice-19 busy loop on each core for the whole run: a core never idles, so
+#   the VM's slow wake-up from idle (while the other core waits out an inference) is left out;
+#   the loops yield at once to the server and the client. Results go to DETECTOR-awake/.
 # Needs ../shared/data/ir-drone (or $UAVTRACK_SHARED), ffmpeg, ONNX Runtime for models
 # (scripts/setup.sh --runtime). Everything runs on 127.0.0.1.
 set -euo pipefail
@@ -13,7 +16,7 @@ DETECTOR=${DETECTOR:-uavdet_ir}
 SHARED=${UAVTRACK_SHARED:-../shared}
 VAL="$SHARED/data/ir-drone/val"
 WORK=${BENCH_DIR:-out/service-bench}
-RESULTS="$WORK/$DETECTOR"
+RESULTS="$WORK/$DETECTOR${KEEP_AWAKE:+-awake}"
 mkdir -p "$RESULTS"
 PORT=${BENCH_PORT:-18431}
 VIDEOS=(IR_DRONE_054 IR_DRONE_022 IR_DRONE_045 IR_DRONE_058)
@@ -54,7 +57,13 @@ if [ "$DETECTOR" != replay ]; then
 fi
 "${PIN_SERVER[@]}" $BIN serve --bind 127.0.0.1:$PORT "${ONE_CORE[@]}" --set server.limits.queue_depth=8 > "$RESULTS/server.log" 2>&1 &
 SERVER=$!
-trap 'kill $SERVER 2>/dev/null || true; wait $SERVER 2>/dev/null || true' EXIT
+SPINNERS=()
+if [ -n "${KEEP_AWAKE:-}" ]; then
+  for cpu in $(seq 0 $(( $(nproc) - 1 ))); do
+    nice -n 19 taskset -c "$cpu" sh -c 'while :; do :; done' & SPINNERS+=($!)
+  done
+fi
+trap 'kill $SERVER "${SPINNERS[@]}" 2>/dev/null || true; wait $SERVER 2>/dev/null || true' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$PORT/readyz" >/dev/null && break; sleep 0.1; done
 URL="http://127.0.0.1:$PORT"
 BENCH() { "${PIN_CLIENT[@]}" $BENCH_BIN "$@"; }
