@@ -184,115 +184,52 @@ async fn running_server_matches_the_openapi_document() {
     let p = "/v1/streams";
     let created = check_http(&ck, &doc, p, "post", c.post(format!("{base}{p}")).json(&json!({"id": "a", "name": "clip", "detector": format!("replay:{}", dets.display())})).send().await.unwrap()).await;
     assert_eq!(created["id"], "a");
-    check_http(
-        &ck,
-        &doc,
-        p,
-        "post",
-        c.post(format!("{base}{p}"))
-            .json(&json!({"bad": 1}))
-            .send()
-            .await
-            .unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        p,
-        "get",
-        c.get(format!("{base}{p}")).send().await.unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        "/v1/streams/{id}",
-        "get",
-        c.get(format!("{base}/v1/streams/a")).send().await.unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        "/v1/streams/{id}",
-        "get",
-        c.get(format!("{base}/v1/streams/zz")).send().await.unwrap(),
-    )
-    .await;
+    // Each documented response, in order (frames 0, 1, then a gap, then bad bodies).
     let fp = "/v1/streams/{id}/frames";
-    check_http(
-        &ck,
-        &doc,
-        fp,
-        "post",
-        raw_frame(&c, &base, "a", 0, None, "").send().await.unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        fp,
-        "post",
-        raw_frame(&c, &base, "a", 1, None, "?async=true")
-            .send()
-            .await
-            .unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        fp,
-        "post",
-        raw_frame(&c, &base, "a", 1, Some(9), "")
-            .send()
-            .await
-            .unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        fp,
-        "post",
-        c.post(format!("{base}/v1/streams/a/frames"))
-            .header("content-type", "image/gif")
-            .body("GIF89a")
-            .send()
-            .await
-            .unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        fp,
-        "post",
-        c.post(format!("{base}/v1/streams/a/frames"))
-            .header("content-type", "image/jpeg")
-            .body(vec![0xFF, 0xD8, 0xFF, 0])
-            .send()
-            .await
-            .unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        "/readyz",
-        "get",
-        c.get(format!("{base}/readyz")).send().await.unwrap(),
-    )
-    .await;
-    check_http(
-        &ck,
-        &doc,
-        "/healthz",
-        "get",
-        c.get(format!("{base}/healthz")).send().await.unwrap(),
-    )
-    .await;
+    let cases = [
+        (
+            p,
+            "post",
+            c.post(format!("{base}{p}")).json(&json!({"bad": 1})),
+        ),
+        (p, "get", c.get(format!("{base}{p}"))),
+        (
+            "/v1/streams/{id}",
+            "get",
+            c.get(format!("{base}/v1/streams/a")),
+        ),
+        (
+            "/v1/streams/{id}",
+            "get",
+            c.get(format!("{base}/v1/streams/zz")),
+        ),
+        (fp, "post", raw_frame(&c, &base, "a", 0, None, "")),
+        (
+            fp,
+            "post",
+            raw_frame(&c, &base, "a", 1, None, "?async=true"),
+        ),
+        (fp, "post", raw_frame(&c, &base, "a", 1, Some(9), "")),
+        (
+            fp,
+            "post",
+            c.post(format!("{base}/v1/streams/a/frames"))
+                .header("content-type", "image/gif")
+                .body("GIF89a"),
+        ),
+        (
+            fp,
+            "post",
+            c.post(format!("{base}/v1/streams/a/frames"))
+                .header("content-type", "image/jpeg")
+                .body(vec![0xFF, 0xD8, 0xFF, 0]),
+        ),
+        ("/readyz", "get", c.get(format!("{base}/readyz"))),
+        ("/healthz", "get", c.get(format!("{base}/healthz"))),
+    ];
+    for (path, method, request) in cases {
+        check_http(&ck, &doc, path, method, request.send().await.unwrap()).await;
+    }
     for (path, ct) in [
         ("/", "text/html"),
         ("/ui/app.js", "text/javascript"),

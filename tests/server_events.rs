@@ -259,11 +259,8 @@ async fn subscribers_per_stream_limit() {
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     assert!(ok, "a freed place is usable");
-    expect_error(
-        c.get(format!("{base}/v1/streams/nosuch/events"))
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        c.get(format!("{base}/v1/streams/nosuch/events")),
         400,
         "not_websocket",
     )

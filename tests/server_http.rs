@@ -92,20 +92,14 @@ async fn streams_lifecycle_and_sync_results() {
         .await
         .unwrap();
     assert_eq!(r.status(), 204);
-    expect_error(
-        c.get(format!("{base}/v1/streams/cam1"))
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        c.get(format!("{base}/v1/streams/cam1")),
         404,
         "unknown_stream",
     )
     .await;
-    expect_error(
-        c.delete(format!("{base}/v1/streams/cam1"))
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        c.delete(format!("{base}/v1/streams/cam1")),
         404,
         "unknown_stream",
     )
@@ -134,30 +128,21 @@ async fn frame_ids_gaps_conflicts_and_retries() {
     let again: Value = r.json().await.unwrap();
     assert_eq!(again, first);
     // Same id, other content: conflict. A gap, or an old id: conflict.
-    expect_error(
-        raw_frame(&c, &base, &id, 1, Some(5), "")
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        raw_frame(&c, &base, &id, 1, Some(5), ""),
         409,
         "frame_id_conflict",
     )
     .await;
-    let m = expect_error(
-        raw_frame(&c, &base, &id, 1, Some(7), "")
-            .send()
-            .await
-            .unwrap(),
+    let m = expect_error_for(
+        raw_frame(&c, &base, &id, 1, Some(7), ""),
         409,
         "frame_id_conflict",
     )
     .await;
     assert!(m.contains("contiguous"), "{m}");
-    expect_error(
-        raw_frame(&c, &base, &id, 1, Some(3), "")
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        raw_frame(&c, &base, &id, 1, Some(3), ""),
         409,
         "frame_id_conflict",
     )
@@ -181,35 +166,22 @@ async fn malformed_input_gets_json_errors_and_the_stream_keeps_working() {
     let jpeg = jpeg_bytes(0);
 
     let post = |ct: &str, body: Vec<u8>| c.post(&url).header("content-type", ct).body(body);
-    expect_error(
-        post("image/jpeg", jpeg[..jpeg.len() / 2].to_vec())
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        post("image/jpeg", jpeg[..jpeg.len() / 2].to_vec()),
         400,
         "bad_frame",
     )
     .await;
-    expect_error(
-        post("image/png", jpeg.clone()).send().await.unwrap(),
-        400,
-        "bad_frame",
-    )
-    .await;
-    expect_error(
-        post("image/jpeg", vec![]).send().await.unwrap(),
-        400,
-        "bad_frame",
-    )
-    .await;
-    expect_error(
-        post("text/plain", b"hello".to_vec()).send().await.unwrap(),
+    expect_error_for(post("image/png", jpeg.clone()), 400, "bad_frame").await;
+    expect_error_for(post("image/jpeg", vec![]), 400, "bad_frame").await;
+    expect_error_for(
+        post("text/plain", b"hello".to_vec()),
         415,
         "unsupported_media_type",
     )
     .await;
-    expect_error(
-        c.post(&url).body(jpeg.clone()).send().await.unwrap(),
+    expect_error_for(
+        c.post(&url).body(jpeg.clone()),
         415,
         "unsupported_media_type",
     )
@@ -223,89 +195,47 @@ async fn malformed_input_gets_json_errors_and_the_stream_keeps_working() {
             .header("x-frame-height", h)
             .body(vec![0u8; n])
     };
-    let m = expect_error(
-        raw("64", "48", "gray8", 100).send().await.unwrap(),
-        400,
-        "bad_frame_size",
-    )
-    .await;
+    let m = expect_error_for(raw("64", "48", "gray8", 100), 400, "bad_frame_size").await;
     assert!(m.contains("3072"), "{m}");
-    expect_error(
-        raw("64", "48", "gray16le", 3072).send().await.unwrap(),
-        400,
-        "bad_frame_size",
-    )
-    .await;
-    expect_error(
-        raw("64", "x", "gray8", 3072).send().await.unwrap(),
-        400,
-        "bad_header",
-    )
-    .await;
-    expect_error(
-        raw("64", "48", "rgb", 3072).send().await.unwrap(),
-        400,
-        "bad_header",
-    )
-    .await;
-    expect_error(
+    expect_error_for(raw("64", "48", "gray16le", 3072), 400, "bad_frame_size").await;
+    expect_error_for(raw("64", "x", "gray8", 3072), 400, "bad_header").await;
+    expect_error_for(raw("64", "48", "rgb", 3072), 400, "bad_header").await;
+    expect_error_for(
         c.post(&url)
             .header("content-type", "application/octet-stream")
-            .body(vec![0u8; 10])
-            .send()
-            .await
-            .unwrap(),
+            .body(vec![0u8; 10]),
         400,
         "bad_header",
     )
     .await;
-    expect_error(
-        raw_frame(&c, &base, &id, 0, None, "")
-            .header("x-frame-id", "-1")
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        raw_frame(&c, &base, &id, 0, None, "").header("x-frame-id", "-1"),
         400,
         "bad_header",
     )
     .await;
-    expect_error(
-        raw_frame(&c, &base, &id, 0, None, "")
-            .header("x-frame-timestamp", "soon")
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        raw_frame(&c, &base, &id, 0, None, "").header("x-frame-timestamp", "soon"),
         400,
         "bad_header",
     )
     .await;
-    expect_error(
-        raw_frame(&c, &base, &id, 0, None, "?async=maybe")
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        raw_frame(&c, &base, &id, 0, None, "?async=maybe"),
         400,
         "bad_query",
     )
     .await;
     // Unknown stream, unknown route, wrong method.
-    expect_error(
-        raw_frame(&c, &base, "nosuch", 0, None, "")
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        raw_frame(&c, &base, "nosuch", 0, None, ""),
         404,
         "unknown_stream",
     )
     .await;
-    expect_error(
-        c.get(format!("{base}/v2/nothing")).send().await.unwrap(),
-        404,
-        "not_found",
-    )
-    .await;
-    expect_error(
-        c.put(format!("{base}/v1/streams")).send().await.unwrap(),
+    expect_error_for(c.get(format!("{base}/v2/nothing")), 404, "not_found").await;
+    expect_error_for(
+        c.put(format!("{base}/v1/streams")),
         405,
         "method_not_allowed",
     )
@@ -316,13 +246,10 @@ async fn malformed_input_gets_json_errors_and_the_stream_keeps_working() {
             .header("content-type", "application/json")
             .body(body.to_string())
     };
-    expect_error(create("{not json").send().await.unwrap(), 400, "bad_json").await;
-    expect_error(create("[1,2]").send().await.unwrap(), 400, "bad_json").await;
-    let m = expect_error(
-        create(r#"{"detector": "replay:/x", "colour": 1, "config": {"mdtc": {"det_thresold": 0.2}, "nosuch": {"a": 1}}}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(create("{not json"), 400, "bad_json").await;
+    expect_error_for(create("[1,2]"), 400, "bad_json").await;
+    let m = expect_error_for(
+create(r#"{"detector": "replay:/x", "colour": 1, "config": {"mdtc": {"det_thresold": 0.2}, "nosuch": {"a": 1}}}"#),
         400,
         "unknown_keys",
     )
@@ -330,80 +257,51 @@ async fn malformed_input_gets_json_errors_and_the_stream_keeps_working() {
     for key in ["colour", "config.mdtc.det_thresold", "config.nosuch"] {
         assert!(m.contains(key), "{m}");
     }
-    expect_error(
-        create(r#"{"detector": "onnx-ish"}"#).send().await.unwrap(),
+    expect_error_for(create(r#"{"detector": "onnx-ish"}"#), 400, "bad_detector").await;
+    expect_error_for(
+        create(r#"{"detector": "replay:/nonexistent/dir"}"#),
         400,
         "bad_detector",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/nonexistent/dir"}"#)
-            .send()
-            .await
-            .unwrap(),
-        400,
-        "bad_detector",
-    )
-    .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "tracker": "nope"}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "tracker": "nope"}"#),
         400,
         "bad_tracker",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "config": {"mdtc": {"det_thresh": 3.0}}}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "config": {"mdtc": {"det_thresh": 3.0}}}"#),
         400,
         "bad_config",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "config": {"server": {"workers": 3}}}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "config": {"server": {"workers": 3}}}"#),
         400,
         "bad_field",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "id": "a/b"}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "id": "a/b"}"#),
         400,
         "bad_field",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "pace": "max"}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "pace": "max"}"#),
         400,
         "bad_field",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "source": "/no/such/video.mp4"}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "source": "/no/such/video.mp4"}"#),
         400,
         "bad_source",
     )
     .await;
-    expect_error(
-        create(r#"{"detector": "replay:/x", "source": "gopher://x"}"#)
-            .send()
-            .await
-            .unwrap(),
+    expect_error_for(
+        create(r#"{"detector": "replay:/x", "source": "gopher://x"}"#),
         400,
         "bad_source",
     )
@@ -412,7 +310,7 @@ async fn malformed_input_gets_json_errors_and_the_stream_keeps_working() {
         r#"{{"id": "{id}", "name": "clip", "detector": "replay:{}"}}"#,
         dets.display()
     );
-    expect_error(create(&dup).send().await.unwrap(), 409, "stream_exists").await;
+    expect_error_for(create(&dup), 409, "stream_exists").await;
 
     // After all that, the stream still works.
     let r = raw_frame(&c, &base, &id, 0, None, "").send().await.unwrap();
@@ -457,10 +355,10 @@ async fn limits_body_frame_size_streams_detections() {
             .header("x-frame-height", h.to_string())
             .body(vec![7u8; (w * h) as usize])
     };
-    expect_error(raw(64, 80).send().await.unwrap(), 413, "body_too_large").await;
-    expect_error(raw(80, 10).send().await.unwrap(), 413, "frame_too_large").await;
-    expect_error(raw(10, 50).send().await.unwrap(), 413, "frame_too_large").await;
-    expect_error(raw(60, 40).send().await.unwrap(), 413, "frame_too_large").await; // 2400 pixels
+    expect_error_for(raw(64, 80), 413, "body_too_large").await;
+    expect_error_for(raw(80, 10), 413, "frame_too_large").await;
+    expect_error_for(raw(10, 50), 413, "frame_too_large").await;
+    expect_error_for(raw(60, 40), 413, "frame_too_large").await; // 2400 pixels
     // A JPEG whose header says too large is refused before decoding.
     let big = image::GrayImage::from_raw(100, 10, vec![1; 1000]).unwrap();
     let mut jpeg = Vec::new();

@@ -200,15 +200,7 @@ async fn metrics_on_a_separate_port() {
     let maddr = server.metrics_addr.expect("a metrics listener");
     let text = get_text(&c, format!("http://{maddr}/metrics")).await;
     assert!(text.contains("uavtrack_workers"));
-    expect_error(
-        c.get(format!("{}/metrics", server.url()))
-            .send()
-            .await
-            .unwrap(),
-        404,
-        "not_found",
-    )
-    .await;
+    expect_error_for(c.get(format!("{}/metrics", server.url())), 404, "not_found").await;
     server.shutdown().await.unwrap();
 }
 
@@ -254,12 +246,7 @@ async fn bearer_tokens_guard_v1() {
             .status(),
         200
     );
-    expect_error(
-        c.get(format!("{base}/metrics")).send().await.unwrap(),
-        401,
-        "unauthorized",
-    )
-    .await;
+    expect_error_for(c.get(format!("{base}/metrics")), 401, "unauthorized").await;
     assert_eq!(
         c.get(format!("{base}/metrics"))
             .bearer_auth("s3cret")

@@ -124,6 +124,11 @@ pub async fn create_stream(
     v["id"].as_str().unwrap().to_string()
 }
 
+/// Sends `request` and checks its JSON error, as [`expect_error`].
+pub async fn expect_error_for(request: reqwest::RequestBuilder, status: u16, code: &str) -> String {
+    expect_error(request.send().await.unwrap(), status, code).await
+}
+
 /// Asserts a JSON error answer: status, `error.code`, and returns the message.
 pub async fn expect_error(resp: reqwest::Response, status: u16, code: &str) -> String {
     let got = resp.status().as_u16();
