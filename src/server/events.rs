@@ -167,6 +167,24 @@ pub struct Converted {
     pub active_tracks: usize,
 }
 
+impl Converted {
+    /// Adds the frame's reported `tracks` (none = `absent`) to its other fields.
+    fn new(
+        mut fields: Map<String, Value>,
+        tracks: Vec<TrackJson>,
+        transitions: Vec<(&'static str, Map<String, Value>)>,
+    ) -> Self {
+        fields.insert("absent".into(), tracks.is_empty().into());
+        let active_tracks = tracks.len();
+        fields.insert("tracks".into(), json!(tracks));
+        Self {
+            fields,
+            transitions,
+            active_tracks,
+        }
+    }
+}
+
 impl EventState {
     pub fn new(class_names: Vec<String>) -> Self {
         Self {
@@ -257,14 +275,7 @@ impl EventState {
         }
         let mut fields = Map::new();
         fields.insert("mode".into(), "multi".into());
-        fields.insert("absent".into(), tracks.is_empty().into());
-        let active_tracks = tracks.len();
-        fields.insert("tracks".into(), json!(tracks));
-        Converted {
-            fields,
-            transitions,
-            active_tracks,
-        }
+        Converted::new(fields, tracks, transitions)
     }
 
     fn single(&mut self, target: &TargetResult) -> Converted {
@@ -320,17 +331,10 @@ impl EventState {
                 Vec::new()
             }
         };
-        fields.insert("absent".into(), tracks.is_empty().into());
         if let Some(ncc) = target.ncc {
             fields.insert("ncc".into(), ncc.into());
         }
-        let active_tracks = tracks.len();
-        fields.insert("tracks".into(), json!(tracks));
-        Converted {
-            fields,
-            transitions,
-            active_tracks,
-        }
+        Converted::new(fields, tracks, transitions)
     }
 
     /// Ends what is reported (stream deleted or server stopping): the transitions to publish.

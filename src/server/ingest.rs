@@ -159,9 +159,7 @@ pub async fn post_frame(
     let received = Instant::now();
     let Query(query) = query.map_err(|e| ApiError::bad_request("bad_query", e.body_text()))?;
     let is_async = parse_bool(query.is_async.as_deref())?;
-    let stream = app
-        .stream(&id)
-        .ok_or_else(|| ApiError::unknown_stream(&id))?;
+    let stream = app.stream(&id)?;
     if app.phase() != Phase::Running {
         return Err(ApiError::unavailable(
             "the service is shutting down; no new frames",
@@ -301,9 +299,7 @@ pub async fn ws_ingest(
     ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let ws = ws.map_err(|e| ApiError::bad_request("not_websocket", e.body_text()))?;
-    let stream = app
-        .stream(&id)
-        .ok_or_else(|| ApiError::unknown_stream(&id))?;
+    let stream = app.stream(&id)?;
     if app.phase() != Phase::Running {
         return Err(ApiError::unavailable("the service is shutting down"));
     }

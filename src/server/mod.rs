@@ -169,8 +169,14 @@ impl App {
         *self.phase.borrow()
     }
 
-    pub fn stream(&self, id: &str) -> Option<Arc<Stream>> {
-        self.streams.read().expect("streams lock").get(id).cloned()
+    /// The stream `id`, or the 404 answer naming it.
+    pub fn stream(&self, id: &str) -> Result<Arc<Stream>, error::ApiError> {
+        self.streams
+            .read()
+            .expect("streams lock")
+            .get(id)
+            .cloned()
+            .ok_or_else(|| error::ApiError::unknown_stream(id))
     }
 
     /// Publishes a stream message (counted by type).

@@ -198,9 +198,7 @@ async fn get_stream(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let stream = app
-        .stream(&id)
-        .ok_or_else(|| ApiError::unknown_stream(&id))?;
+    let stream = app.stream(&id)?;
     Ok(axum::Json(stream.describe(&app)).into_response())
 }
 

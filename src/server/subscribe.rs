@@ -60,9 +60,7 @@ pub async fn stream_events(
 ) -> Result<Response, ApiError> {
     let Query(q) = query.map_err(|e| ApiError::bad_request("bad_query", e.body_text()))?;
     let ws = ws.map_err(|e| ApiError::bad_request("not_websocket", e.body_text()))?;
-    let stream = app
-        .stream(&id)
-        .ok_or_else(|| ApiError::unknown_stream(&id))?;
+    let stream = app.stream(&id)?;
     let max = app.config.server.limits.subscribers_per_stream;
     reserve(&stream.subscribers, max, &format!("stream `{id}`"))?;
     app.metrics.subscribers.with_label_values(&[&id]).inc();

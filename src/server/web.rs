@@ -49,9 +49,7 @@ pub async fn latest_frame(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
-    let stream = app
-        .stream(&id)
-        .ok_or_else(|| ApiError::unknown_stream(&id))?;
+    let stream = app.stream(&id)?;
     let frame = stream
         .latest
         .lock()
