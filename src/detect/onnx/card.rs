@@ -192,10 +192,10 @@ impl ModelCard {
         Ok(())
     }
 
-    /// GFLOPs of one inference at `size`: the card's figure scaled by the input area (the nets
-    /// this reads are fully convolutional, so compute grows with the pixels).
-    pub fn gflops_at(&self, size: InputSize) -> Option<f64> {
-        let native = self.native_size().ok()?;
+    /// GFLOPs of one inference at `size`: the card's figure (at `native`, the parsed
+    /// `native_size`) scaled by the input area (the nets this reads are fully convolutional, so
+    /// compute grows with the pixels).
+    pub fn gflops_at(&self, native: InputSize, size: InputSize) -> Option<f64> {
         let area = |s: InputSize| f64::from(s.width) * f64::from(s.height);
         self.gflops.map(|g| g * area(size) / area(native))
     }
@@ -281,10 +281,11 @@ mod tests {
 
     #[test]
     fn compute_scales_with_input_area() {
+        let native = "320x256".parse().unwrap();
         let c = ModelCard::from_toml(CARD).unwrap();
-        assert_eq!(c.gflops_at("320x256".parse().unwrap()), None);
+        assert_eq!(c.gflops_at(native, native), None);
         let c = ModelCard::from_toml(&format!("gflops = 0.5\n{CARD}")).unwrap();
-        let at = |s: &str| c.gflops_at(s.parse().unwrap()).unwrap();
+        let at = |s: &str| c.gflops_at(native, s.parse().unwrap()).unwrap();
         assert!((at("320x256") - 0.5).abs() < 1e-12);
         assert!((at("640x512") - 2.0).abs() < 1e-12);
         assert!((at("160x128") - 0.125).abs() < 1e-12);

@@ -421,7 +421,7 @@ impl Detector for OnnxDetector {
             detections,
             elapsed: start.elapsed(),
             preprocess,
-            gflops: card.gflops_at(size),
+            gflops: card.gflops_at(self.model.native, size),
             input_size: Some(size),
         })
     }
