@@ -48,10 +48,24 @@ pub enum VideoPixelFormat {
     Rgb,
 }
 
+/// How a folder of images is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ImageFolderMode {
+    /// Stills when the images differ in size or the folder is a YOLO dataset's (`images/`),
+    /// else a sequence.
+    Auto,
+    /// The frames of one video, in name order (one size; temporal detectors see the history).
+    Sequence,
+    /// Unrelated still images: any sizes, each its own frame, no history across them.
+    Stills,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourceConfig {
     pub video_pixel_format: VideoPixelFormat,
+    pub image_folders: ImageFolderMode,
     pub ffmpeg: String,
     pub ffprobe: String,
     /// Seconds without data before ffprobe/ffmpeg give up on a live URL (0 = wait forever).
@@ -66,6 +80,9 @@ pub struct DetectorConfig {
     pub replay_class_names: Vec<String>,
     /// Operating point of `eval detect`'s precision/recall/F1.
     pub score_thresh: f32,
+    /// Temporal detectors: a pause longer than this between two frames of a stream (by their
+    /// timestamps) starts the frame history afresh, as a gap in frame numbers does.
+    pub history_max_gap_s: f64,
 }
 
 /// ONNX Runtime graph optimisation level.
@@ -258,6 +275,13 @@ impl Config {
             return Err(ConfigError::Invalid {
                 path: "detector.score_thresh".into(),
                 message: "must be in [0, 1]".into(),
+            });
+        }
+        let gap = self.detector.history_max_gap_s;
+        if !(gap.is_finite() && gap > 0.0) {
+            return Err(ConfigError::Invalid {
+                path: "detector.history_max_gap_s".into(),
+                message: format!("must be a positive number of seconds, got {gap}"),
             });
         }
         let timeout = self.source.network_timeout_s;

@@ -327,3 +327,53 @@ fn eval_detect_scores_yolo_and_json_labels() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no labels for sequence `clip`"));
 }
+
+#[test]
+fn eval_detect_takes_a_yolo_folder_of_mixed_sizes_as_stills() {
+    if !common::have_onnxruntime() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let images = tmp.path().join("images");
+    let labels = tmp.path().join("labels");
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::create_dir_all(&labels).unwrap();
+    // The same scene at 320x256 and at 640x512 (the square doubled): one size per image.
+    for (name, k) in [("a", 1u32), ("b", 2u32)] {
+        let (w, h) = (320 * k, 256 * k);
+        let (sx, sy, side) = (80 * k, 96 * k, 8 * k);
+        let img = image::GrayImage::from_fn(w, h, |x, y| {
+            let inside = (sx..sx + side).contains(&x) && (sy..sy + side).contains(&y);
+            image::Luma([if inside { 250 } else { 20 }])
+        });
+        img.save(images.join(format!("{name}.png"))).unwrap();
+        let (cx, cy) = (
+            (sx + side / 2) as f64 / w as f64,
+            (sy + side / 2) as f64 / h as f64,
+        );
+        let line = format!(
+            "0 {cx} {cy} {} {}\n",
+            side as f64 / w as f64,
+            side as f64 / h as f64
+        );
+        std::fs::write(labels.join(format!("{name}.txt")), line).unwrap();
+    }
+    let model = model();
+    let r = eval_json(&[
+        "eval",
+        "detect",
+        "--input",
+        s(&images),
+        "--labels",
+        s(&labels),
+        "--detector",
+        &model,
+        "--json",
+    ]);
+    assert_eq!(r["frames"], 2);
+    let drone = &r["classes"]["drone"];
+    assert_eq!(drone["gt"], 2);
+    assert!((drone["ap50"].as_f64().unwrap() - 1.0).abs() < 1e-9, "{r}");
+    assert!(drone["mean_iou"].as_f64().unwrap() > 0.5, "{r}");
+    assert_eq!(drone["false_positives"], 0);
+}

@@ -6,7 +6,7 @@ mod common;
 use std::sync::Arc;
 
 use uavtrack::config::Config;
-use uavtrack::core::{BBox, Detection, Frame, InputSize, Pixels};
+use uavtrack::core::{BBox, Detection, Frame, FrameWindow, InputSize, Pixels};
 use uavtrack::detect::onnx::{OnnxDetector, OnnxModel};
 use uavtrack::detect::{DetectError, Detector, DetectorSpec};
 
@@ -67,7 +67,7 @@ fn tiny_model_finds_the_square_at_every_size_and_maps_boxes_back() {
             (Some(size(320, 320)), 1e-6),
             (Some(size(640, 512)), 0.5),
         ] {
-            let out = det.detect(&grey_square(), s).unwrap();
+            let out = det.detect(FrameWindow::still(&grey_square()), s).unwrap();
             assert_eq!(out.input_size, Some(s.unwrap_or(size(320, 256))));
             let dets = &out.detections;
             assert!(!dets.is_empty(), "{name} at {s:?}: nothing found");
@@ -97,7 +97,7 @@ fn sixteen_bit_frames_are_stretched_before_detection() {
     }
     let frame = Frame::new(0, 320, 256, Pixels::Gray16(px)).unwrap();
     let dets = tiny("tiny_ultralytics")
-        .detect(&frame, None)
+        .detect(FrameWindow::still(&frame), None)
         .unwrap()
         .detections;
     assert_eq!(dets.len(), 1, "{dets:?}");
@@ -125,7 +125,7 @@ fn colour_order_of_the_card_is_applied() {
     }
     let frame = Frame::new(0, 320, 256, Pixels::Rgb8(px)).unwrap();
     let mut dets = tiny("tiny_ultralytics")
-        .detect(&frame, None)
+        .detect(FrameWindow::still(&frame), None)
         .unwrap()
         .detections;
     dets.sort_by(|a, b| a.bbox.x.total_cmp(&b.bbox.x));
@@ -144,7 +144,7 @@ fn wrong_input_sizes_are_rejected_clearly() {
         return;
     }
     let err = tiny("tiny_ultralytics")
-        .detect(&grey_square(), Some(size(330, 256)))
+        .detect(FrameWindow::still(&grey_square()), Some(size(330, 256)))
         .unwrap_err();
     assert!(matches!(err, DetectError::InputSize { .. }), "{err:?}");
     let msg = err.to_string();
@@ -156,7 +156,7 @@ fn wrong_input_sizes_are_rejected_clearly() {
     let mut fixed = tiny("tiny_fixed64");
     assert_eq!(fixed.native_size(), Some(size(64, 64)));
     let msg = fixed
-        .detect(&grey_square(), Some(size(320, 256)))
+        .detect(FrameWindow::still(&grey_square()), Some(size(320, 256)))
         .unwrap_err()
         .to_string();
     assert!(
@@ -164,7 +164,11 @@ fn wrong_input_sizes_are_rejected_clearly() {
         "{msg}"
     );
     // Its own size works: the 320x256 frame is letterboxed to 64x51 with 6 pad rows above.
-    assert!(fixed.detect(&grey_square(), None).is_ok());
+    assert!(
+        fixed
+            .detect(FrameWindow::still(&grey_square()), None)
+            .is_ok()
+    );
 }
 
 #[test]
@@ -307,7 +311,7 @@ fn coco_models_find_the_four_people() {
     // By name: the models are found in ../shared/models/coco, their cards in models/cards.
     for name in ["fastestdet", "yolox_nano"] {
         let mut det = OnnxDetector::open(name, &config.onnx).unwrap();
-        let out = det.detect(&frame, None).unwrap();
+        let out = det.detect(FrameWindow::still(&frame), None).unwrap();
         let classes = det.class_names().to_vec();
         check_people(name, &out.detections, &classes);
         assert!(
@@ -328,7 +332,9 @@ fn coco_models_find_the_four_people() {
             );
         }
         // Fixed-size models refuse other sizes.
-        let err = det.detect(&frame, Some(size(640, 640))).unwrap_err();
+        let err = det
+            .detect(FrameWindow::still(&frame), Some(size(640, 640)))
+            .unwrap_err();
         assert!(err.to_string().contains("fixed input size"), "{err}");
     }
 }

@@ -10,7 +10,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use image::{ImageBuffer, Luma, Rgb, Rgba};
-use uavtrack::config::{Config, SourceConfig, VideoPixelFormat};
+use uavtrack::config::{Config, ImageFolderMode, SourceConfig, VideoPixelFormat};
 use uavtrack::core::{Frame, Pixels};
 use uavtrack::source::{self, Sequence, SequenceKind, SourceError};
 
@@ -250,7 +250,11 @@ fn a_frame_of_another_size_is_an_error_naming_it() {
     ImageBuffer::from_pixel(8, 6, Luma([4u8]))
         .save(dir.join("3.png"))
         .unwrap();
-    let (frames, err, ended) = drain(open(SequenceKind::ImageFolder(dir)).unwrap());
+    let mut sequence = gray();
+    sequence.image_folders = ImageFolderMode::Sequence;
+    let src = source::open(&seq(SequenceKind::ImageFolder(dir.clone())), &sequence).unwrap();
+    assert!(!src.info().stills);
+    let (frames, err, ended) = drain(src);
     assert_eq!(frames.len(), 2);
     let err = err.expect("size mismatch is an error");
     assert!(
@@ -262,6 +266,56 @@ fn a_frame_of_another_size_is_an_error_naming_it() {
         "{err}"
     );
     assert!(ended, "after an error the source ends");
+
+    // Read as stills (auto: the sizes differ), every image is its own frame at its own size.
+    let src = open(SequenceKind::ImageFolder(dir)).unwrap();
+    assert!(src.info().stills);
+    let (frames, err, _) = drain(src);
+    assert!(err.is_none(), "{err:?}");
+    let sizes: Vec<(u32, u32)> = frames.iter().map(|f| (f.width(), f.height())).collect();
+    assert_eq!(sizes, [(8, 6), (8, 6), (9, 6), (8, 6)]);
+}
+
+#[test]
+fn yolo_image_folders_and_single_images_are_stills() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("images").join("val");
+    fs::create_dir_all(&dir).unwrap();
+    for i in 0..2u8 {
+        ImageBuffer::from_pixel(8, 6, Luma([i]))
+            .save(dir.join(format!("{i}.png")))
+            .unwrap();
+    }
+    assert!(
+        open(SequenceKind::ImageFolder(dir.clone()))
+            .unwrap()
+            .info()
+            .stills
+    );
+    let mut sequence = gray();
+    sequence.image_folders = ImageFolderMode::Sequence;
+    let src = source::open(&seq(SequenceKind::ImageFolder(dir.clone())), &sequence).unwrap();
+    assert!(!src.info().stills, "the config overrides the folder's name");
+    assert!(
+        open(SequenceKind::Image(dir.join("0.png")))
+            .unwrap()
+            .info()
+            .stills
+    );
+    // Same-size frames in an ordinary folder are a video's frames.
+    let plain = tmp.path().join("clip");
+    fs::create_dir(&plain).unwrap();
+    for i in 0..2u8 {
+        ImageBuffer::from_pixel(8, 6, Luma([i]))
+            .save(plain.join(format!("{i}.png")))
+            .unwrap();
+    }
+    assert!(
+        !open(SequenceKind::ImageFolder(plain))
+            .unwrap()
+            .info()
+            .stills
+    );
 }
 
 #[test]

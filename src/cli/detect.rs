@@ -17,6 +17,7 @@ use crate::core::InputSize;
 use crate::detect::replay::CLASSES_FILE;
 use crate::detect::{self, DetectorSpec};
 use crate::eval::detection::median_p95;
+use crate::pipeline::DetectStage;
 use crate::source::{self, Sequence};
 
 #[derive(Debug, Args)]
@@ -105,9 +106,11 @@ fn detect_sequence(
     config: &Config,
     out: &Path,
 ) -> anyhow::Result<(SequenceSummary, Vec<String>)> {
-    let mut detector = detect::build(spec, &seq.name, config)?;
+    let detector = detect::build(spec, &seq.name, config)?;
     let files = source::image_files(seq)?;
     let mut frames = source::open(seq, &config.source)?;
+    let mut stage = DetectStage::new(detector, size, config.detector.history_max_gap_s)
+        .with_stills(frames.info().stills);
     let bar = progress_bar(frames.info().frames, &seq.name);
     let mut text = String::new();
     let (mut n, mut count) = (0u64, 0usize);
@@ -116,8 +119,8 @@ fn detect_sequence(
     let start = Instant::now();
     for frame in &mut frames {
         let frame = frame?;
-        let result = detector
-            .detect(&frame, size)
+        let result = stage
+            .detect(&frame)
             .with_context(|| format!("frame {}", frame.index + 1))?;
         times.push(result.elapsed.as_secs_f64() * 1e3);
         used_size = used_size.or(result.input_size);
@@ -165,6 +168,6 @@ fn detect_sequence(
             detector_ms_median: median,
             detector_ms_p95: p95,
         },
-        detector.class_names().to_vec(),
+        stage.detector().class_names().to_vec(),
     ))
 }

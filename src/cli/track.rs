@@ -17,7 +17,7 @@ use crate::detect::{self, DetectError, Detector, DetectorSpec, replay::ReplayDet
 use crate::eval::antiuav::files::{prediction_path, write_predictions};
 use crate::eval::detection::quantiles;
 use crate::eval::mot::format::{MotRow, write_mot_file};
-use crate::pipeline::Pipeline;
+use crate::pipeline::{DetectStage, Pipeline};
 use crate::source::{self, Sequence};
 use crate::track::{self, StreamInfo, TargetResult, TrackerOutput};
 
@@ -182,7 +182,8 @@ fn track_sequence(
             seq.path().display()
         );
     }
-    let mut pipeline = Pipeline::new(detector, tracker, config.input_size());
+    let stage = DetectStage::from_config(detector, config).with_stills(frames.info().stills);
+    let mut pipeline = Pipeline::new(stage, tracker);
     let bar = progress_bar(frames.info().frames, &seq.name);
     let mut collected = Collected::None;
     let mut n = 0u64;

@@ -110,6 +110,38 @@ impl Frame {
     }
 }
 
+/// A frame with the frames before it in its stream, newest first: what a detector with temporal
+/// input sees. `previous` holds at most what the detector asked for, and fewer (none) at a
+/// stream's start, after a gap, or for a still image.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameWindow<'a> {
+    pub current: &'a Frame,
+    pub previous: &'a [Frame],
+}
+
+impl<'a> FrameWindow<'a> {
+    /// A frame with no history: a still image, or a stream's first frame.
+    pub fn still(current: &'a Frame) -> Self {
+        Self {
+            current,
+            previous: &[],
+        }
+    }
+
+    /// The frame `k` steps back (0 = the current one); where the window holds fewer, the
+    /// oldest it has (a still image is its own history).
+    pub fn back(&self, k: usize) -> &'a Frame {
+        match k.checked_sub(1) {
+            None => self.current,
+            Some(i) => self
+                .previous
+                .get(i)
+                .or(self.previous.last())
+                .unwrap_or(self.current),
+        }
+    }
+}
+
 /// Read-only grey access to a [`Frame`]. Values are in the frame's native range
 /// (0..255 for 8-bit and RGB, 0..65535 for 16-bit); consumers that compare patches normalise.
 #[derive(Clone, Copy)]

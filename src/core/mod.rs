@@ -7,4 +7,4 @@ pub mod frame;
 
 pub use bbox::BBox;
 pub use detection::{ClassId, Detection};
-pub use frame::{Frame, FrameMeta, GrayView, InputSize, Pixels};
+pub use frame::{Frame, FrameMeta, FrameWindow, GrayView, InputSize, Pixels};

@@ -9,7 +9,7 @@ use std::time::Duration;
 use thiserror::Error;
 
 use crate::config::Config;
-use crate::core::{Detection, Frame, FrameMeta, InputSize};
+use crate::core::{Detection, FrameMeta, FrameWindow, InputSize};
 
 /// One call's result.
 #[derive(Debug, Clone, Default)]
@@ -65,10 +65,17 @@ pub trait Detector: Send {
     /// The model's own input size; `None` for detectors that do not resize (replay).
     fn native_size(&self) -> Option<InputSize>;
 
-    /// Detects objects in `frame`; `input_size` = `None` uses the native size.
+    /// How many earlier frames of the stream the detector looks at (temporal models); the
+    /// pipeline keeps that many per stream and passes them in the [`FrameWindow`].
+    fn history(&self) -> usize {
+        0
+    }
+
+    /// Detects objects in `window.current` (with `window.previous` as its history, when the
+    /// detector has one); `input_size` = `None` uses the native size.
     fn detect(
         &mut self,
-        frame: &Frame,
+        window: FrameWindow<'_>,
         input_size: Option<InputSize>,
     ) -> Result<DetectorOutput, DetectError>;
 

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::{DetectError, Detector, DetectorOutput};
-use crate::core::{ClassId, Detection, Frame, FrameMeta, InputSize};
+use crate::core::{ClassId, Detection, FrameMeta, FrameWindow, InputSize};
 use crate::eval::mot::format::parse_mot;
 
 pub struct ReplayDetector {
@@ -139,10 +139,10 @@ impl Detector for ReplayDetector {
 
     fn detect(
         &mut self,
-        frame: &Frame,
+        window: FrameWindow<'_>,
         _input_size: Option<InputSize>,
     ) -> Result<DetectorOutput, DetectError> {
-        Ok(self.lookup(frame.index))
+        Ok(self.lookup(window.current.index))
     }
 
     fn detect_meta(&mut self, frame: &FrameMeta) -> Result<DetectorOutput, DetectError> {
@@ -153,7 +153,7 @@ impl Detector for ReplayDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::{BBox, Pixels};
+    use crate::core::{BBox, Frame, Pixels};
 
     fn names() -> Vec<String> {
         ["drone", "bird"].map(String::from).to_vec()
@@ -164,12 +164,26 @@ mod tests {
         let text = "1,-1,10,20,5,6,0.9,1\r\n1,-1,0,0,2,2,0.1\n3,-1,1,1,4,4,0.5,-1,-1,-1\n";
         let mut det = ReplayDetector::from_text(text, names()).unwrap();
         let frame = |i| Frame::new(i, 4, 4, Pixels::Gray8(vec![0; 16])).unwrap();
-        let f0 = det.detect(&frame(0), None).unwrap().detections;
+        let f0 = det
+            .detect(FrameWindow::still(&frame(0)), None)
+            .unwrap()
+            .detections;
         assert_eq!(f0.len(), 2);
         assert_eq!(f0[0].bbox, BBox::from_xywh(10.0, 20.0, 5.0, 6.0));
         assert_eq!((f0[0].class, f0[1].class), (1, 0));
-        assert!(det.detect(&frame(1), None).unwrap().detections.is_empty());
-        assert_eq!(det.detect(&frame(2), None).unwrap().detections[0].class, 0);
+        assert!(
+            det.detect(FrameWindow::still(&frame(1)), None)
+                .unwrap()
+                .detections
+                .is_empty()
+        );
+        assert_eq!(
+            det.detect(FrameWindow::still(&frame(2)), None)
+                .unwrap()
+                .detections[0]
+                .class,
+            0
+        );
     }
 
     #[test]

@@ -201,7 +201,7 @@ pub fn sequence_seed(base: u64, name: &str) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::{Frame, Pixels};
+    use crate::core::{Frame, FrameWindow, Pixels};
     use crate::detect::Detector;
     use crate::detect::replay::ReplayDetector;
 
@@ -278,7 +278,10 @@ mod tests {
         let mut replayed = 0;
         for t in 0..20u64 {
             let frame = Frame::new(t, 2, 2, Pixels::Gray8(vec![0; 4])).unwrap();
-            let got = replay.detect(&frame, None).unwrap().detections;
+            let got = replay
+                .detect(FrameWindow::still(&frame), None)
+                .unwrap()
+                .detections;
             let want: Vec<_> = dets
                 .iter()
                 .filter(|(f, _)| *f == t)

@@ -37,8 +37,13 @@ pub struct ClassMetrics {
     pub precision: Option<f64>,
     pub recall: Option<f64>,
     pub f1: Option<f64>,
+    /// Mean IoU of the detections at or above the threshold that match an object at IoU 0.5
+    /// (how tight the reported boxes are); `None` without such matches.
+    pub mean_iou: Option<f64>,
     /// Ground-truth objects.
     pub gt: usize,
+    /// Detections at or above the threshold that match no object of their class at IoU 0.5.
+    pub false_positives: usize,
     /// Detections (all scores) and those at or above the threshold.
     #[serde(skip)]
     pub detections: usize,
@@ -46,11 +51,20 @@ pub struct ClassMetrics {
     pub reported: usize,
 }
 
+/// One detection's record: its score, whether it matched at each IoU threshold, and the IoU of
+/// its match at 0.5 (0 when unmatched).
+#[derive(Debug, Clone, Copy)]
+struct DetRecord {
+    score: f32,
+    matched: [bool; 10],
+    iou50: f64,
+}
+
 #[derive(Debug, Clone, Default)]
 struct ClassRecord {
     gt: usize,
-    /// (score, matched at each IoU threshold), in frame order.
-    dets: Vec<(f32, [bool; 10])>,
+    /// In frame order.
+    dets: Vec<DetRecord>,
 }
 
 /// Accumulates frames, then scores every class.
@@ -106,6 +120,7 @@ impl DetectionEvaluator {
                 .map(|d| gts.iter().map(|g| d.bbox.iou(g)).collect())
                 .collect();
             let mut matched = vec![[false; 10]; dets.len()];
+            let mut iou50 = vec![0.0; dets.len()];
             for (t, &thresh) in self.thresholds.iter().enumerate() {
                 let mut taken = vec![false; gts.len()];
                 for (d, row) in ious.iter().enumerate() {
@@ -122,12 +137,22 @@ impl DetectionEvaluator {
                     if let Some(g) = hit {
                         taken[g] = true;
                         matched[d][t] = true;
+                        if t == 0 {
+                            iou50[d] = best;
+                        }
                     }
                 }
             }
-            record
-                .dets
-                .extend(dets.iter().zip(matched).map(|(d, m)| (d.score, m)));
+            record.dets.extend(
+                dets.iter()
+                    .zip(matched)
+                    .zip(iou50)
+                    .map(|((d, matched), iou50)| DetRecord {
+                        score: d.score,
+                        matched,
+                        iou50,
+                    }),
+            );
         }
     }
 
@@ -142,21 +167,26 @@ impl DetectionEvaluator {
 
 fn score_class(record: &ClassRecord, score_thresh: f32) -> ClassMetrics {
     let mut order: Vec<usize> = (0..record.dets.len()).collect();
-    order.sort_by(|&a, &b| record.dets[b].0.total_cmp(&record.dets[a].0));
+    order.sort_by(|&a, &b| record.dets[b].score.total_cmp(&record.dets[a].score));
     let aps: Option<Vec<f64>> = (record.gt > 0).then(|| {
         (0..10)
             .map(|t| {
-                let hits: Vec<bool> = order.iter().map(|&i| record.dets[i].1[t]).collect();
+                let hits: Vec<bool> = order.iter().map(|&i| record.dets[i].matched[t]).collect();
                 average_precision(&hits, record.gt)
             })
             .collect()
     });
-    let above: Vec<&(f32, [bool; 10])> = record
+    let above: Vec<&DetRecord> = record
         .dets
         .iter()
-        .filter(|(s, _)| *s >= score_thresh)
+        .filter(|d| d.score >= score_thresh)
         .collect();
-    let tp = above.iter().filter(|(_, m)| m[0]).count();
+    let hits: Vec<f64> = above
+        .iter()
+        .filter(|d| d.matched[0])
+        .map(|d| d.iou50)
+        .collect();
+    let tp = hits.len();
     let precision = (!above.is_empty()).then(|| tp as f64 / above.len() as f64);
     let recall = (record.gt > 0).then(|| tp as f64 / record.gt as f64);
     let f1 = match (precision, recall) {
@@ -170,7 +200,9 @@ fn score_class(record: &ClassRecord, score_thresh: f32) -> ClassMetrics {
         precision,
         recall,
         f1,
+        mean_iou: (tp > 0).then(|| hits.iter().sum::<f64>() / tp as f64),
         gt: record.gt,
+        false_positives: above.len() - tp,
         detections: record.dets.len(),
         reported: above.len(),
     }
@@ -313,11 +345,15 @@ mod tests {
         assert!(close(m[0].precision, 4.0 / 6.0) && close(m[0].recall, 1.0));
         assert!(close(m[0].f1, 0.8));
         assert_eq!((m[0].gt, m[0].detections, m[0].reported), (4, 6, 6));
+        // Matched at 0.5: d2 (IoU 1), d3 (81/119), d5 (360/400), d6 (50/100); d1, d4 unmatched.
+        assert!(close(m[0].mean_iou, (1.0 + 81.0 / 119.0 + 0.9 + 0.5) / 4.0));
+        assert_eq!(m[0].false_positives, 2);
         assert!(close(m[1].ap50, 1.0) && close(m[1].ap50_95, 1.0));
         assert!(close(m[1].precision, 1.0) && m[1].gt == 1);
         // No objects of class 2: AP and recall undefined, its one detection is a false alarm.
         assert_eq!((m[2].ap50, m[2].recall, m[2].f1), (None, None, None));
         assert!(close(m[2].precision, 0.0));
+        assert_eq!((m[2].mean_iou, m[2].false_positives), (None, 1));
 
         let m = ev.finish(0.55);
         assert!(close(m[0].precision, 0.75) && close(m[0].recall, 0.75));

@@ -17,9 +17,9 @@ use super::config::Overflow;
 use super::error::ApiError;
 use super::events::{EventLog, EventState, Message};
 use crate::config::{Config, ConfigError};
-use crate::core::{Detection, Frame, InputSize};
+use crate::core::{Detection, Frame, FrameWindow, InputSize};
 use crate::detect::{self, DetectError, Detector, DetectorOutput, DetectorSpec};
-use crate::pipeline::Pipeline;
+use crate::pipeline::{DetectStage, Pipeline};
 use crate::track;
 
 /// A frame's outcome as its sender waits for it: the published `frame` message, or why not.
@@ -521,12 +521,17 @@ impl Detector for LimitedDetector {
         self.inner.native_size()
     }
 
+    fn history(&self) -> usize {
+        self.inner.history()
+    }
+
     fn detect(
         &mut self,
-        frame: &Frame,
+        window: FrameWindow<'_>,
         input_size: Option<InputSize>,
     ) -> Result<DetectorOutput, DetectError> {
-        let mut out = self.inner.detect(frame, input_size)?;
+        let frame = window.current;
+        let mut out = self.inner.detect(window, input_size)?;
         if out.detections.len() > self.max {
             let extra = out.detections.len() - self.max;
             out.detections
@@ -573,7 +578,10 @@ fn build_pipeline(
         input_size,
     };
     Ok((
-        Pipeline::new(Box::new(limited), tracker, spec.config.input_size()),
+        Pipeline::new(
+            DetectStage::from_config(Box::new(limited), &spec.config),
+            tracker,
+        ),
         names,
     ))
 }

@@ -1,4 +1,8 @@
-//! Still images as a sequence: every image file directly in a folder, or one image file.
+//! Images as a sequence: every image file directly in a folder, or one image file.
+//!
+//! A folder is either a video's frames (one size; temporal detectors see the history) or a set
+//! of unrelated stills (any sizes, each frame alone, as in a YOLO dataset), by
+//! [`ImageFolderMode`]; a single image file is a still.
 //!
 //! Files are ordered by a plain byte-wise sort of their names, so zero-padded numbering
 //! (`000001.png`, `000002.png`, ...) is required for the natural order; `10.png` sorts before
@@ -12,6 +16,7 @@ use std::path::{Path, PathBuf};
 use image::{DynamicImage, ImageReader};
 
 use super::{FrameSource, SourceError, SourceInfo, is_hidden, is_image, shown};
+use crate::config::ImageFolderMode;
 use crate::core::{Frame, Pixels};
 
 /// Frames from image files, decoded one at a time as the iterator advances.
@@ -22,34 +27,64 @@ pub struct ImageSource {
     done: bool,
 }
 
-impl ImageSource {
-    /// Every image file directly inside `dir` (not below it), sorted by name.
-    pub fn folder(dir: &Path) -> Result<Self, SourceError> {
-        let io_err = |e: std::io::Error| SourceError::Io {
+/// Every image file directly inside `dir` (not below it), sorted by name.
+pub fn image_files_in(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
+    let io_err = |e: std::io::Error| SourceError::Io {
+        path: shown(dir),
+        message: format!("cannot list folder: {e}"),
+    };
+    let mut files = Vec::new();
+    for entry in fs::read_dir(dir).map_err(io_err)? {
+        let path = entry.map_err(io_err)?.path();
+        if is_image(&path) && !is_hidden(&path) && path.is_file() {
+            files.push(path);
+        }
+    }
+    // PathBuf's order is byte-wise per component; all share the folder, so this is by name.
+    files.sort();
+    if files.is_empty() {
+        return Err(SourceError::Input {
             path: shown(dir),
-            message: format!("cannot list folder: {e}"),
-        };
-        let mut files = Vec::new();
-        for entry in fs::read_dir(dir).map_err(io_err)? {
-            let path = entry.map_err(io_err)?.path();
-            if is_image(&path) && !is_hidden(&path) && path.is_file() {
-                files.push(path);
+            message: "folder holds no image files".into(),
+        });
+    }
+    Ok(files)
+}
+
+/// Whether `dir` is a YOLO dataset's image folder: `images/`, or a split folder inside one
+/// (`images/val/`).
+fn is_yolo_images(dir: &Path) -> bool {
+    let named_images = |p: Option<&Path>| {
+        p.and_then(Path::file_name)
+            .is_some_and(|n| n.eq_ignore_ascii_case("images"))
+    };
+    named_images(Some(dir)) || named_images(dir.parent())
+}
+
+impl ImageSource {
+    /// Every image file directly inside `dir` (not below it), sorted by name, read as `mode` says.
+    pub fn folder(dir: &Path, mode: ImageFolderMode) -> Result<Self, SourceError> {
+        let files = image_files_in(dir)?;
+        let stills = match mode {
+            ImageFolderMode::Sequence => false,
+            ImageFolderMode::Stills => true,
+            ImageFolderMode::Auto => {
+                // Headers only: a folder of mixed sizes cannot be one video's frames. An
+                // unreadable file is left for decoding to report, at its place in the order.
+                is_yolo_images(dir) || {
+                    let first = dimensions(&files[0])?;
+                    files[1..]
+                        .iter()
+                        .any(|f| dimensions(f).is_ok_and(|d| d != first))
+                }
             }
-        }
-        // PathBuf's order is byte-wise per component; all share the folder, so this is by name.
-        files.sort();
-        if files.is_empty() {
-            return Err(SourceError::Input {
-                path: shown(dir),
-                message: "folder holds no image files".into(),
-            });
-        }
-        Self::from_files(files)
+        };
+        Self::from_files(files, stills)
     }
 
-    /// One image as a one-frame sequence.
+    /// One image as a one-frame sequence (a still).
     pub fn single(path: &Path) -> Result<Self, SourceError> {
-        Self::from_files(vec![path.to_path_buf()])
+        Self::from_files(vec![path.to_path_buf()], true)
     }
 
     /// The image files, in frame order.
@@ -57,14 +92,15 @@ impl ImageSource {
         &self.files
     }
 
-    fn from_files(files: Vec<PathBuf>) -> Result<Self, SourceError> {
-        // Only the header: the size is known before decoding and fixes the sequence's size.
+    fn from_files(files: Vec<PathBuf>, stills: bool) -> Result<Self, SourceError> {
+        // Only the header: the size is known before decoding and fixes a sequence's size.
         let (width, height) = dimensions(&files[0])?;
         let info = SourceInfo {
             width,
             height,
             frames: Some(files.len() as u64),
             fps: None,
+            stills,
         };
         Ok(Self {
             files,
@@ -112,7 +148,7 @@ impl Iterator for ImageSource {
 
 fn read_frame(path: &Path, index: u64, info: &SourceInfo) -> Result<Frame, SourceError> {
     let (width, height, pixels) = decode(path)?;
-    if (width, height) != (info.width, info.height) {
+    if !info.stills && (width, height) != (info.width, info.height) {
         return Err(SourceError::FrameSize {
             path: shown(path),
             width,

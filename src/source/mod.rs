@@ -13,10 +13,10 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-use crate::config::SourceConfig;
+use crate::config::{ImageFolderMode, SourceConfig};
 use crate::core::{Frame, FrameMeta};
 
-pub use images::ImageSource;
+pub use images::{ImageSource, image_files_in};
 pub use video::{KillHandle, VideoSource};
 
 /// File extensions (lower case) read as videos.
@@ -46,6 +46,10 @@ pub struct SourceInfo {
     /// (may be off by one or two, and is only an estimate when the container has no count).
     pub frames: Option<u64>,
     pub fps: Option<f64>,
+    /// The frames are unrelated still images (a single image file, a folder read as stills):
+    /// each stands alone, no detector history spans two of them, and their sizes may differ
+    /// (`width` and `height` are then the first one's).
+    pub stills: bool,
 }
 
 /// Yields the frames of one sequence in order; `None` at the end, `Some(Err)` once on failure.
@@ -107,7 +111,9 @@ pub enum SourceError {
     Truncated { path: String, message: String },
     /// An image whose size differs from the sequence's first frame.
     #[error(
-        "{path}: image is {width}x{height} but the sequence's frames are {expected_width}x{expected_height}"
+        "{path}: image is {width}x{height} but the sequence's frames are \
+         {expected_width}x{expected_height} (a folder of unrelated images of any size: set \
+         source.image_folders = \"stills\")"
     )]
     FrameSize {
         path: String,
@@ -311,12 +317,13 @@ fn sequence_name(path: &Path, is_file: bool) -> String {
 pub fn open(seq: &Sequence, config: &SourceConfig) -> Result<Box<dyn FrameSource>, SourceError> {
     Ok(match &seq.kind {
         SequenceKind::Video(p) => Box::new(VideoSource::open(p, config)?),
-        SequenceKind::ImageFolder(p) => Box::new(ImageSource::folder(p)?),
+        SequenceKind::ImageFolder(p) => Box::new(ImageSource::folder(p, config.image_folders)?),
         SequenceKind::Image(p) => Box::new(ImageSource::single(p)?),
         SequenceKind::Mot(dir) => {
             let info = mot::read_seqinfo(dir)?;
             match mot::image_dir(dir, &info) {
-                Some(img) => Box::new(ImageSource::folder(&img)?),
+                // A MOTChallenge sequence's img1/ is a video's frames by definition.
+                Some(img) => Box::new(ImageSource::folder(&img, ImageFolderMode::Sequence)?),
                 None => {
                     return Err(SourceError::Input {
                         path: shown(dir),
@@ -414,12 +421,12 @@ pub fn open_stream(seq: &Sequence, config: &SourceConfig) -> Result<Stream, Sour
 pub fn image_files(seq: &Sequence) -> Result<Option<Vec<PathBuf>>, SourceError> {
     Ok(match &seq.kind {
         SequenceKind::Video(_) => None,
-        SequenceKind::ImageFolder(p) => Some(ImageSource::folder(p)?.files().to_vec()),
+        SequenceKind::ImageFolder(p) => Some(image_files_in(p)?),
         SequenceKind::Image(p) => Some(vec![p.clone()]),
         SequenceKind::Mot(dir) => {
             let info = mot::read_seqinfo(dir)?;
             match mot::image_dir(dir, &info) {
-                Some(img) => Some(ImageSource::folder(&img)?.files().to_vec()),
+                Some(img) => Some(image_files_in(&img)?),
                 None => None,
             }
         }
@@ -583,6 +590,7 @@ mod tests {
 
         let cfg = SourceConfig {
             video_pixel_format: crate::config::VideoPixelFormat::Gray,
+            image_folders: ImageFolderMode::Auto,
             ffmpeg: "ffmpeg".into(),
             ffprobe: "ffprobe".into(),
             network_timeout_s: 0.0,

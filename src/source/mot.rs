@@ -122,6 +122,7 @@ impl BlankFrames {
                 height: info.height,
                 frames: Some(info.seq_length),
                 fps: info.frame_rate,
+                stills: false,
             },
             next: 0,
         }

@@ -219,6 +219,7 @@ impl VideoSource {
                 height: probe.height,
                 frames: probe.expected.map(|e| e.frames),
                 fps: probe.fps,
+                stills: false,
             },
             expected: probe.expected,
             format: config.video_pixel_format,

@@ -25,6 +25,7 @@ use crate::cli::track::progress_bar;
 use crate::core::{BBox, ClassId, InputSize};
 use crate::detect::{self, DetectorSpec};
 use crate::eval::detection::{ClassMetrics, DetectionEvaluator, GroundTruth, median_p95};
+use crate::pipeline::DetectStage;
 use crate::source::{self, Sequence};
 
 #[derive(Debug, Args)]
@@ -44,6 +45,10 @@ pub struct DetectEvalArgs {
     /// Names of YOLO label ids, e.g. --class-map 0=drone,1=bird (default: detector class order).
     #[arg(long = "class-map", value_name = "ID=NAME", value_delimiter = ',')]
     pub class_map: Vec<String>,
+    /// Detect in every frame alone, without the frames before it (a temporal detector's
+    /// still-image mode), also in videos.
+    #[arg(long)]
+    pub stills: bool,
     /// Print only the scores as JSON (undefined values as null).
     #[arg(long)]
     pub json: bool,
@@ -261,12 +266,14 @@ pub fn run(args: &DetectEvalArgs) -> anyhow::Result<ExitCode> {
     let mut times = Vec::new();
     for seq in &sequences {
         let labels = sequence_labels(seq, &index)?;
-        let mut detector = detect::build(&spec, &seq.name, &config)?;
+        let detector = detect::build(&spec, &seq.name, &config)?;
         let classes = classes.get_or_insert_with(|| Classes {
             names: detector.class_names().to_vec(),
             known: detector.class_names().len(),
         });
         let mut frames = source::open(seq, &config.source)?;
+        let mut stage = DetectStage::new(detector, size, config.detector.history_max_gap_s)
+            .with_stills(frames.info().stills || args.stills);
         let bar = progress_bar(frames.info().frames, &seq.name);
         for frame in &mut frames {
             let frame = frame.with_context(|| seq.name.clone())?;
@@ -290,8 +297,8 @@ pub fn run(args: &DetectEvalArgs) -> anyhow::Result<ExitCode> {
                     None => Vec::new(),
                 },
             };
-            let out = detector
-                .detect(&frame, size)
+            let out = stage
+                .detect(&frame)
                 .with_context(|| format!("{}: frame {}", seq.name, t + 1))?;
             times.push(out.elapsed.as_secs_f64() * 1e3);
             evaluator.add_frame(&truth, &out.detections);
@@ -357,26 +364,31 @@ fn render_table(
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<name_w$}  {:>6}  {:>6}  {:>7}  {:>7}  {:>7}  {:>7}  {:>7}",
-        "class", "gt", "dets", "AP50", "AP50-95", "prec", "recall", "f1"
+        "{:<name_w$}  {:>6}  {:>6}  {:>7}  {:>7}  {:>7}  {:>7}  {:>7}  {:>7}  {:>6}  {:>7}",
+        "class", "gt", "dets", "AP50", "AP50-95", "prec", "recall", "f1", "mIoU", "FP", "FP/100f"
     );
     for (name, m) in rows {
+        let per_100 = 100.0 * m.false_positives as f64 / frames.max(1) as f64;
         let _ = writeln!(
             out,
-            "{name:<name_w$}  {:>6}  {:>6}  {:>7}  {:>7}  {:>7}  {:>7}  {:>7}",
+            "{name:<name_w$}  {:>6}  {:>6}  {:>7}  {:>7}  {:>7}  {:>7}  {:>7}  {:>7}  {:>6}  {:>7.2}",
             m.gt,
             m.detections,
             f(m.ap50),
             f(m.ap50_95),
             f(m.precision),
             f(m.recall),
-            f(m.f1)
+            f(m.f1),
+            f(m.mean_iou),
+            m.false_positives,
+            per_100
         );
     }
     let _ = writeln!(
         out,
-        "{frames} frames; precision/recall/F1 at score >= {thresh}, IoU 0.5; detector latency \
-         {median:.2} ms median, {p95:.2} ms p95"
+        "{frames} frames; precision/recall/F1, mean IoU of the matches and false positives (FP, \
+         per 100 frames) at score >= {thresh}, IoU 0.5; detector latency {median:.2} ms median, \
+         {p95:.2} ms p95"
     );
     out
 }

@@ -134,7 +134,16 @@ pub struct InputSpec {
     /// Sizes the card's latency/accuracy figures were measured at ("WxH"); informative.
     #[serde(default)]
     pub sizes: Vec<String>,
+    /// Temporal input: the number of earlier frames the model sees. 0 = one frame (grey frames
+    /// replicated to the three channels). 1 or 2 = tensor channel c holds the grey frame c steps
+    /// back ([t, t-1, t-2]); where the stream has fewer (its start, after a gap, a still image)
+    /// the missing ones are copies of the oldest frame there is, so a still image is [t, t, t].
+    #[serde(default)]
+    pub history: usize,
 }
+
+/// Channels of the input tensor, and so the most history a model can take.
+pub const INPUT_CHANNELS: usize = 3;
 
 fn default_anchor() -> Anchor {
     Anchor::Centre
@@ -182,6 +191,14 @@ impl ModelCard {
         for s in &self.input.sizes {
             s.parse::<InputSize>()
                 .map_err(|e| format!("`input.sizes`: {e}"))?;
+        }
+        if self.input.history >= INPUT_CHANNELS {
+            return Err(format!(
+                "`input.history` {} needs more than the input's {INPUT_CHANNELS} channels (at \
+                 most {})",
+                self.input.history,
+                INPUT_CHANNELS - 1
+            ));
         }
         if self.strides.is_empty() || self.strides.contains(&0) {
             return Err("`strides` must be positive".into());
@@ -267,6 +284,18 @@ mod tests {
         assert_eq!(c.input.pad_value, 114);
         assert_eq!(c.input.stride, 32);
         assert_eq!(c.strides, [8, 16, 32]);
+        assert_eq!(c.input.history, 0);
+    }
+
+    #[test]
+    fn history_fits_the_input_channels() {
+        let with = |h: usize| ModelCard::from_toml(&format!("{CARD}\nhistory = {h}"));
+        assert_eq!(with(2).unwrap().input.history, 2);
+        let err = with(3).unwrap_err();
+        assert!(
+            err.contains("input.history") && err.contains("at most 2"),
+            "{err}"
+        );
     }
 
     #[test]

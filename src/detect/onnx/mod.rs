@@ -28,7 +28,7 @@ use self::layout::{DecodeParams, Layout};
 use self::preprocess::Preprocessor;
 use super::{DetectError, Detector, DetectorOutput};
 use crate::config::{ExecutionProviderName, GraphOptimization, OnnxConfig};
-use crate::core::{Detection, Frame, InputSize};
+use crate::core::{Detection, FrameWindow, InputSize};
 
 /// Session options that make two loads of one file different sessions.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
@@ -376,11 +376,16 @@ impl Detector for OnnxDetector {
         Some(self.model.native)
     }
 
+    fn history(&self) -> usize {
+        self.model.card.input.history
+    }
+
     fn detect(
         &mut self,
-        frame: &Frame,
+        window: FrameWindow<'_>,
         input_size: Option<InputSize>,
     ) -> Result<DetectorOutput, DetectError> {
+        let frame = window.current;
         let start = Instant::now();
         let size = input_size.unwrap_or(self.model.native);
         let card = &self.model.card;
@@ -395,7 +400,7 @@ impl Detector for OnnxDetector {
         };
         let transform = self
             .pre
-            .run(frame, &card.input, size, &mut self.tensor)
+            .run(window, &card.input, size, &mut self.tensor)
             .map_err(inference_err)?;
         let preprocess = start.elapsed();
         let params = DecodeParams {

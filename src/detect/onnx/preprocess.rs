@@ -14,8 +14,8 @@ use fast_image_resize::{
     images::{Image, ImageRef},
 };
 
-use super::card::{Anchor, ColourOrder, InputSpec, ResizeMode, Scale};
-use crate::core::{BBox, Frame, InputSize, Pixels};
+use super::card::{Anchor, ColourOrder, INPUT_CHANNELS, InputSpec, ResizeMode, Scale};
+use crate::core::{BBox, Frame, FrameWindow, InputSize, Pixels};
 
 /// Maps frame pixels to input pixels: `input = frame * scale + pad`, per axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,85 +87,136 @@ impl Preprocessor {
         Self::default()
     }
 
-    /// Writes `frame` as a `[1, 3, H, W]` tensor into `tensor` (resized to fit) and returns the
-    /// transform from frame to input pixels.
+    /// Writes `window` as a `[1, 3, H, W]` tensor into `tensor` (resized to fit) and returns the
+    /// transform from frame to input pixels. Models without history see the current frame (grey
+    /// replicated to the three channels); models with history see grey frame c steps back in
+    /// channel c (see [`InputSpec::history`]).
     pub fn run(
         &mut self,
-        frame: &Frame,
+        window: FrameWindow<'_>,
         spec: &InputSpec,
         input: InputSize,
         tensor: &mut Vec<f32>,
     ) -> Result<InputTransform, String> {
+        let frame = window.current;
         let (fw, fh) = (frame.width(), frame.height());
-        let (transform, (nw, nh), (ox, oy)) =
+        let (transform, resized_size, offset) =
             InputTransform::fit(fw, fh, input, spec.resize, spec.anchor);
         let k = match spec.scale {
             Scale::Unit => 1.0 / 255.0,
             Scale::Raw => 1.0,
         };
         let lut: [f32; 256] = std::array::from_fn(|v| v as f32 * k);
-        let (iw, ih) = (input.width as usize, input.height as usize);
-        let plane = iw * ih;
+        let plane = input.width as usize * input.height as usize;
         tensor.clear();
-        tensor.resize(3 * plane, lut[spec.pad_value as usize]);
+        tensor.resize(INPUT_CHANNELS * plane, lut[spec.pad_value as usize]);
+        let place = Placement {
+            input_width: input.width as usize,
+            size: (resized_size.0 as usize, resized_size.1 as usize),
+            offset: (offset.0 as usize, offset.1 as usize),
+            lut: &lut,
+        };
 
-        let options =
-            ResizeOptions::new().resize_alg(ResizeAlg::Interpolation(FilterType::Bilinear));
+        if spec.history == 0 {
+            let (channels, resized) = self.resized(frame, false, resized_size)?;
+            // Tensor channel c takes frame channel order[c]; grey frames fill all three.
+            let order: [usize; 3] = match (channels, spec.colour) {
+                (1, _) => [0, 0, 0],
+                (_, ColourOrder::Rgb) => [0, 1, 2],
+                (_, ColourOrder::Bgr) => [2, 1, 0],
+            };
+            for (c, dst) in tensor.chunks_exact_mut(plane).enumerate() {
+                place.write(dst, resized, channels, order[c]);
+            }
+        } else {
+            for (c, dst) in tensor.chunks_exact_mut(plane).enumerate() {
+                let f = window.back(c.min(spec.history));
+                if (f.width(), f.height()) != (fw, fh) {
+                    return Err(format!(
+                        "history frame is {}x{}, the current frame {fw}x{fh}",
+                        f.width(),
+                        f.height()
+                    ));
+                }
+                let (_, resized) = self.resized(f, true, resized_size)?;
+                place.write(dst, resized, 1, 0);
+            }
+        }
+        Ok(transform)
+    }
+
+    /// `frame`'s pixels at `size` (8-bit; grey when `grey` or the frame is grey, else RGB) and
+    /// their channel count.
+    fn resized<'s>(
+        &'s mut self,
+        frame: &'s Frame,
+        grey: bool,
+        size: (u32, u32),
+    ) -> Result<(usize, &'s [u8]), String> {
+        let (fw, fh) = (frame.width(), frame.height());
         let (channels, src): (usize, &[u8]) = match frame.pixels() {
             Pixels::Gray8(p) => (1, p),
             Pixels::Gray16(p) => {
                 stretch_to_u8(p, &mut self.histogram, &mut self.gray);
                 (1, &self.gray)
             }
+            Pixels::Rgb8(p) if grey => {
+                self.gray.clear();
+                self.gray.extend(p.chunks_exact(3).map(|px| {
+                    // ITU-R BT.601 luma, as GrayView and ffmpeg's grey conversion use.
+                    let [r, g, b] = [px[0], px[1], px[2]].map(f32::from);
+                    (0.299 * r + 0.587 * g + 0.114 * b).round() as u8
+                }));
+                (1, &self.gray)
+            }
             Pixels::Rgb8(p) => (3, p),
         };
-        let resized: &[u8] = if (nw, nh) == (fw, fh) {
-            src
+        if size == (fw, fh) {
+            return Ok((channels, src));
+        }
+        let pixel = if channels == 1 {
+            PixelType::U8
         } else {
-            let pixel = if channels == 1 {
-                PixelType::U8
-            } else {
-                PixelType::U8x3
-            };
-            let src_img = ImageRef::new(fw, fh, src, pixel).map_err(|e| e.to_string())?;
-            self.resized.clear();
-            self.resized.resize(nw as usize * nh as usize * channels, 0);
-            let mut dst = Image::from_slice_u8(nw, nh, &mut self.resized, pixel)
-                .map_err(|e| e.to_string())?;
-            self.resizer
-                .resize(&src_img, &mut dst, &options)
-                .map_err(|e| format!("resize failed: {e}"))?;
-            &self.resized
+            PixelType::U8x3
         };
+        let src_img = ImageRef::new(fw, fh, src, pixel).map_err(|e| e.to_string())?;
+        self.resized.clear();
+        self.resized
+            .resize(size.0 as usize * size.1 as usize * channels, 0);
+        let mut dst = Image::from_slice_u8(size.0, size.1, &mut self.resized, pixel)
+            .map_err(|e| e.to_string())?;
+        let options =
+            ResizeOptions::new().resize_alg(ResizeAlg::Interpolation(FilterType::Bilinear));
+        self.resizer
+            .resize(&src_img, &mut dst, &options)
+            .map_err(|e| format!("resize failed: {e}"))?;
+        Ok((channels, &self.resized))
+    }
+}
 
-        // Tensor channel c takes frame channel order[c]; grey frames fill all three.
-        let order: [usize; 3] = match spec.colour {
-            ColourOrder::Rgb => [0, 1, 2],
-            ColourOrder::Bgr => [2, 1, 0],
-        };
-        let (nw, nh, ox, oy) = (nw as usize, nh as usize, ox as usize, oy as usize);
+/// Where the resized frame sits in one input plane, and the value map.
+struct Placement<'a> {
+    input_width: usize,
+    size: (usize, usize),
+    offset: (usize, usize),
+    lut: &'a [f32; 256],
+}
+
+impl Placement<'_> {
+    /// Writes channel `channel` of the interleaved `src` (`channels` per pixel) into `plane`.
+    fn write(&self, plane: &mut [f32], src: &[u8], channels: usize, channel: usize) {
+        let (nw, nh) = self.size;
+        let (ox, oy) = self.offset;
         for y in 0..nh {
-            let row = &resized[y * nw * channels..(y + 1) * nw * channels];
-            let at = (y + oy) * iw + ox;
-            if channels == 1 {
-                let (c0, rest) = tensor.split_at_mut(plane);
-                let (c1, c2) = rest.split_at_mut(plane);
-                for (x, &v) in row.iter().enumerate() {
-                    let f = lut[v as usize];
-                    c0[at + x] = f;
-                    c1[at + x] = f;
-                    c2[at + x] = f;
-                }
-            } else {
-                for (c, &src_c) in order.iter().enumerate() {
-                    let dst = &mut tensor[c * plane + at..c * plane + at + nw];
-                    for (x, d) in dst.iter_mut().enumerate() {
-                        *d = lut[row[3 * x + src_c] as usize];
-                    }
-                }
+            let row = &src[y * nw * channels..(y + 1) * nw * channels];
+            let at = (y + oy) * self.input_width + ox;
+            for (d, px) in plane[at..at + nw]
+                .iter_mut()
+                .zip(row.chunks_exact(channels))
+            {
+                *d = self.lut[px[channel] as usize];
             }
         }
-        Ok(transform)
     }
 }
 
@@ -215,6 +266,7 @@ mod tests {
             dynamic: true,
             stride: 4,
             sizes: vec![],
+            history: 0,
         }
     }
 
@@ -281,7 +333,7 @@ mod tests {
         );
         let mut t = Vec::new();
         let tr = Preprocessor::new()
-            .run(&frame, &s, size(4, 4), &mut t)
+            .run(FrameWindow::still(&frame), &s, size(4, 4), &mut t)
             .unwrap();
         assert_eq!(t.len(), 48);
         assert_eq!(tr.pad_y, 1.0);
@@ -296,6 +348,52 @@ mod tests {
     }
 
     #[test]
+    fn history_fills_channels_newest_first_and_repeats_the_oldest() {
+        let flat = |i: u64, v: u8| Frame::new(i, 2, 2, Pixels::Gray8(vec![v; 4])).unwrap();
+        let mut s = spec(
+            ColourOrder::Rgb,
+            Scale::Raw,
+            ResizeMode::Stretch,
+            Anchor::Centre,
+        );
+        s.history = 2;
+        let (cur, prev) = (flat(2, 30), [flat(1, 20), flat(0, 10)]);
+        let channel_values = |window: FrameWindow<'_>| {
+            let mut t = Vec::new();
+            Preprocessor::new()
+                .run(window, &s, size(2, 2), &mut t)
+                .unwrap();
+            t.chunks(4).map(|c| c[0]).collect::<Vec<_>>()
+        };
+        let full = FrameWindow {
+            current: &cur,
+            previous: &prev,
+        };
+        assert_eq!(channel_values(full), [30.0, 20.0, 10.0]);
+        let short = FrameWindow {
+            current: &cur,
+            previous: &prev[..1],
+        };
+        assert_eq!(channel_values(short), [30.0, 20.0, 20.0]);
+        assert_eq!(channel_values(FrameWindow::still(&cur)), [30.0; 3]);
+        // Colour frames enter a temporal model as luma.
+        let rgb = Frame::new(0, 2, 2, Pixels::Rgb8(vec![100; 12])).unwrap();
+        assert_eq!(channel_values(FrameWindow::still(&rgb)), [100.0; 3]);
+        // A history frame of another size is refused rather than misread.
+        let odd = [Frame::new(1, 1, 4, Pixels::Gray8(vec![0; 4])).unwrap()];
+        let mut t = Vec::new();
+        let bad = FrameWindow {
+            current: &cur,
+            previous: &odd,
+        };
+        assert!(
+            Preprocessor::new()
+                .run(bad, &s, size(2, 2), &mut t)
+                .is_err()
+        );
+    }
+
+    #[test]
     fn colour_order_and_raw_scale() {
         let frame = Frame::new(0, 1, 1, Pixels::Rgb8(vec![10, 20, 30])).unwrap();
         let mut t = Vec::new();
@@ -306,7 +404,7 @@ mod tests {
             Anchor::Centre,
         );
         Preprocessor::new()
-            .run(&frame, &bgr, size(1, 1), &mut t)
+            .run(FrameWindow::still(&frame), &bgr, size(1, 1), &mut t)
             .unwrap();
         assert_eq!(t, [30.0, 20.0, 10.0]);
         let rgb = spec(
@@ -316,7 +414,7 @@ mod tests {
             Anchor::Centre,
         );
         Preprocessor::new()
-            .run(&frame, &rgb, size(1, 1), &mut t)
+            .run(FrameWindow::still(&frame), &rgb, size(1, 1), &mut t)
             .unwrap();
         assert_eq!(t, [10.0, 20.0, 30.0]);
     }
@@ -339,7 +437,7 @@ mod tests {
         );
         let mut t = Vec::new();
         Preprocessor::new()
-            .run(&frame, &s, size(32, 32), &mut t)
+            .run(FrameWindow::still(&frame), &s, size(32, 32), &mut t)
             .unwrap();
         assert_eq!(t[5 * 32 + 3], 200.0);
         assert_eq!(t[5 * 32 + 20], 0.0);

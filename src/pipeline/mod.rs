@@ -1,12 +1,18 @@
 //! The per-stream pipeline shared by the CLI and the server:
-//! frame -> (input size) -> detector -> tracker -> result, with per-stage timings.
+//! frame -> detection stage (frame history, input size, detector) -> tracker -> result, with
+//! per-stage timings.
 //! Frames without pixels (detections-only MOTChallenge sequences) take the same path: the
 //! detector answers from the frame's index (replay) and the tracker sees no pixels.
+
+pub mod detect;
+pub mod history;
 
 use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
+pub use self::detect::DetectStage;
+pub use self::history::FrameHistory;
 use crate::core::{Frame, FrameMeta, InputSize};
 use crate::detect::{DetectError, Detector, DetectorOutput};
 use crate::source::StreamFrame;
@@ -25,6 +31,8 @@ pub struct FrameResult {
     pub detect_time: Duration,
     /// Compute the detector spent, when it knows it.
     pub gflops: Option<f64>,
+    /// The detector's input size for this frame, when it resizes.
+    pub input_size: Option<InputSize>,
     pub track_time: Duration,
 }
 
@@ -40,28 +48,20 @@ pub enum PipelineError {
     TrackerNeedsPixels,
 }
 
-/// Detector and tracker of one stream. State (track ids, filters) lives here, per stream.
+/// Detection stage and tracker of one stream. State (frame history, track ids, filters) lives
+/// here, per stream.
 pub struct Pipeline {
-    detector: Box<dyn Detector>,
+    detect: DetectStage,
     tracker: Box<dyn Tracker>,
-    input_size: Option<InputSize>,
 }
 
 impl Pipeline {
-    pub fn new(
-        detector: Box<dyn Detector>,
-        tracker: Box<dyn Tracker>,
-        input_size: Option<InputSize>,
-    ) -> Self {
-        Self {
-            detector,
-            tracker,
-            input_size,
-        }
+    pub fn new(detect: DetectStage, tracker: Box<dyn Tracker>) -> Self {
+        Self { detect, tracker }
     }
 
     pub fn detector(&self) -> &dyn Detector {
-        self.detector.as_ref()
+        self.detect.detector()
     }
 
     /// Whether the tracker reads pixels (then frames without them cannot be processed).
@@ -72,7 +72,7 @@ impl Pipeline {
     /// Runs one frame through detection and tracking. The tracker is updated even when the
     /// detector found nothing.
     pub fn process(&mut self, frame: &Frame) -> Result<FrameResult, PipelineError> {
-        let detected = self.detector.detect(frame, self.input_size)?;
+        let detected = self.detect.detect(frame)?;
         Ok(self.track(&FrameContext::from_frame(frame), detected))
     }
 
@@ -82,7 +82,7 @@ impl Pipeline {
         if self.tracker.needs_pixels() {
             return Err(PipelineError::TrackerNeedsPixels);
         }
-        let detected = self.detector.detect_meta(frame)?;
+        let detected = self.detect.detect_meta(frame)?;
         Ok(self.track(&FrameContext::from_meta(frame), detected))
     }
 
@@ -107,6 +107,7 @@ impl Pipeline {
             resize_time: detected.preprocess,
             detect_time: detected.elapsed.saturating_sub(detected.preprocess),
             gflops: detected.gflops,
+            input_size: detected.input_size,
             track_time: start.elapsed(),
         }
     }
