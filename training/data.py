@@ -1,17 +1,23 @@
-"""Data: decode the IR videos with ffmpeg, sample frames, cache them as uint8 arrays, augment.
+"""Data: decode the IR videos with ffmpeg, cache every labelled frame, build temporal stacks, augment.
 
 Layout of ../shared/data/ir-drone (see its README.md): `train/` and `val/`, each `NAME.mp4` beside
 `NAME.json` whose `objects[t]` lists `{id, cls, box: [x, y, w, h]}` in 0-based pixels.
 
-Cache (git-ignored) under training/.cache/<split>_s<step>/:
-  frames.npy   uint8 [N, H, W] grey frames (every `step`-th labelled frame of every video)
-  meta.json    {"items": [[video, frame_index], ...], "boxes": [[[cls, x, y, w, h], ...], ...]}
+Cache (git-ignored) under training/.cache/<split>_all/:
+  frames.npy   uint8 [N, H, W] every labelled frame of every video, videos back to back
+  shifts.npy   float32 [N, 3] (dx, dy, response): phase-correlation translation that maps frame
+               t-1 of the same video onto frame t (0 at a video's first frame)
+  meta.json    {"items": [[video, t], ...], "boxes": [[[cls, x, y, w, h], ...], ...],
+                "videos": [[name, class, start, n], ...]}
+
+Temporal input (model card `history = 2`): the detector sees the frame and the two frames before it,
+stacked as channels [t, t-1, t-2]. Where a frame has no history (a stream's first frames, a still
+image) the missing frames are copies of the oldest frame available, so a still image is [t, t, t].
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -19,6 +25,7 @@ import numpy as np
 
 CLASSES = ["drone", "bird", "airplane", "helicopter"]
 CLASS_INDEX = {c.upper(): i for i, c in enumerate(CLASSES)}
+HISTORY = 2  # previous frames in the input stack
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_DATA = HERE.parent.parent / "shared" / "data" / "ir-drone"
@@ -41,37 +48,92 @@ def split_names(data: Path, split: str) -> list[str]:
     return json.loads((data / "splits.json").read_text())[split]
 
 
-def build_cache(split: str, step: int, data: Path = DEFAULT_DATA) -> Path:
-    out = CACHE / f"{split}_s{step}"
+def translation(prev: np.ndarray, cur: np.ndarray, window=None) -> tuple[float, float, float]:
+    """Global translation (dx, dy) that maps `prev` onto `cur`, by phase correlation, and its response."""
+    import cv2
+
+    if window is None:
+        window = cv2.createHanningWindow(cur.shape[::-1], cv2.CV_32F)
+    (dx, dy), resp = cv2.phaseCorrelate(prev.astype(np.float32), cur.astype(np.float32), window)
+    return float(dx), float(dy), float(resp)
+
+
+def build_cache(split: str, data: Path = DEFAULT_DATA) -> Path:
+    import cv2
+
+    out = CACHE / f"{split}_all"
     if (out / "meta.json").exists():
         return out
     out.mkdir(parents=True, exist_ok=True)
-    frames, items, boxes = [], [], []
-    for name in split_names(data, split):
-        lab = json.loads((data / split / f"{name}.json").read_text())
+    names = split_names(data, split)
+    labels = {n: json.loads((data / split / f"{n}.json").read_text()) for n in names}
+    total = sum(lab["frames"] for lab in labels.values())
+    first = next(iter(labels.values()))
+    frames = np.lib.format.open_memmap(out / "frames.npy", "w+", np.uint8, (total, first["height"], first["width"]))
+    shifts = np.zeros((total, 3), np.float32)
+    items, boxes, videos = [], [], []
+    window = cv2.createHanningWindow((first["width"], first["height"]), cv2.CV_32F)
+    k = 0
+    for name in names:
+        lab = labels[name]
         video = decode_gray(data / split / f"{name}.mp4", lab["width"], lab["height"])
         n = min(lab["frames"], len(video))  # ignore the unlabelled tail
-        for t in range(0, n, step):
-            frames.append(video[t])
+        videos.append([name, lab["class"], k, n])
+        for t in range(n):
+            frames[k] = video[t]
+            if t:
+                shifts[k] = translation(video[t - 1], video[t], window)
             items.append([name, t])
             boxes.append([[CLASS_INDEX[o["cls"]], *map(float, o["box"])] for o in lab["objects"][t]])
-    np.save(out / "frames.npy", np.stack(frames))
-    (out / "meta.json").write_text(json.dumps({"items": items, "boxes": boxes}))
+            k += 1
+    frames.flush()
+    del frames
+    np.save(out / "shifts.npy", shifts[:k])
+    (out / "meta.json").write_text(json.dumps({"items": items, "boxes": boxes, "videos": videos, "n": k}))
     return out
 
 
 class FrameSet:
-    """Cached frames of one split: `frames[i]` uint8 [H, W], `boxes[i]` float32 [n, 5] (cls,x,y,w,h)."""
+    """Cached frames of one split: `frames[i]` uint8 [H, W], `boxes[i]` float32 [n, 5] (cls,x,y,w,h),
+    `start[i]` the index of the first frame of i's video, `shifts[i]` (dx, dy, response) from i-1."""
 
-    def __init__(self, split: str, step: int, data: Path = DEFAULT_DATA):
-        d = build_cache(split, step, data)
-        self.frames = np.load(d / "frames.npy", mmap_mode="r")
+    def __init__(self, split: str, data: Path = DEFAULT_DATA):
+        d = build_cache(split, data)
         meta = json.loads((d / "meta.json").read_text())
+        n = meta.get("n", len(meta["items"]))
+        self.frames = np.load(d / "frames.npy", mmap_mode="r")[:n]
+        self.shifts = np.load(d / "shifts.npy")
         self.items = meta["items"]
         self.boxes = [np.array(b, np.float32).reshape(-1, 5) for b in meta["boxes"]]
+        self.videos = meta["videos"]
+        self.start = np.zeros(n, np.int64)
+        self.video_class = [""] * n
+        for _, cls, s, m in self.videos:
+            self.start[s : s + m] = s
+            self.video_class[s : s + m] = [cls] * m
 
     def __len__(self) -> int:
         return len(self.items)
+
+    def stack(self, i: int, gap: int = 1, aligned: bool = False, still: bool = False) -> np.ndarray:
+        """uint8 [H, W, 1 + HISTORY]: frame i then the frames gap, 2*gap, ... before it (copies of
+        the oldest available frame at a video's start; copies of frame i when `still`). With
+        `aligned`, each earlier frame is shifted by the accumulated phase-correlation translation so
+        that static background lines up with frame i."""
+        import cv2
+
+        cur = np.asarray(self.frames[i])
+        chans = [cur]
+        for k in range(1, HISTORY + 1):
+            j = i if still else max(int(self.start[i]), i - k * gap)
+            f = np.asarray(self.frames[j])
+            if aligned and j < i:
+                dx, dy = self.shifts[j + 1 : i + 1, :2].sum(0)
+                m = np.float32([[1, 0, dx], [0, 1, dy]])
+                f = cv2.warpAffine(f, m, (cur.shape[1], cur.shape[0]), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE)
+            chans.append(f)
+        return np.stack(chans, -1)
 
 
 # ---------------------------------------------------------------- augmentation
@@ -80,29 +142,50 @@ def _resize(img: np.ndarray, w: int, h: int) -> np.ndarray:
     import cv2
 
     interp = cv2.INTER_AREA if w < img.shape[1] else cv2.INTER_LINEAR
-    return cv2.resize(img, (w, h), interpolation=interp)
+    out = cv2.resize(img, (w, h), interpolation=interp)
+    return out.reshape(h, w, *img.shape[2:])
 
 
 def letterbox(img: np.ndarray, width: int, height: int, pad: int = 114):
-    """Centred letterbox of a grey frame to (height, width); returns img, scale, (dx, dy)."""
-    h0, w0 = img.shape
+    """Centred letterbox of a frame [H, W] or stack [H, W, C] to (height, width); returns img,
+    scale, (dx, dy)."""
+    h0, w0 = img.shape[:2]
     r = min(width / w0, height / h0)
     nw, nh = round(w0 * r), round(h0 * r)
     im = img if (nw, nh) == (w0, h0) else _resize(img, nw, nh)
     dx, dy = (width - nw) / 2, (height - nh) / 2
-    out = np.full((height, width), pad, np.uint8)
+    out = np.full((height, width, *img.shape[2:]), pad, np.uint8)
     x0, y0 = int(round(dx - 0.1)), int(round(dy - 0.1))
     out[y0 : y0 + nh, x0 : x0 + nw] = im
     return out, r, (x0, y0)
 
 
-def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.random.Generator,
-            scale=(0.6, 1.7)):
-    """Random scale + crop (biased to contain an object), flips, brightness/contrast, gamma, blur
-    and noise. img uint8 [H, W]; boxes [n, 5] (cls, x, y, w, h). Returns uint8 [out_h, out_w], boxes."""
+def _burn_text(f: np.ndarray, rng: np.random.Generator):
+    """Camera overlay text (time stamps, sensor names) burned into every frame of the stack alike."""
     import cv2
 
-    h0, w0 = img.shape
+    h, w = f.shape[:2]
+    chars = "0123456789:./-ABCDEFGHIJKLMNOPQRSTUVWXYZ "
+    for _ in range(rng.integers(1, 4)):
+        s = "".join(rng.choice(list(chars), rng.integers(4, 16)))
+        org = (int(rng.integers(0, max(1, w - 40))), int(rng.integers(8, h)))
+        scale = float(rng.uniform(0.25, 0.6))
+        val = float(rng.choice([0.0, 255.0, rng.uniform(150, 255)]))
+        overlay = np.zeros((h, w), np.uint8)
+        cv2.putText(overlay, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, 255, 1, cv2.LINE_AA)
+        a = (overlay.astype(np.float32) / 255.0)[..., None]
+        f[:] = f * (1 - a) + val * a
+
+
+def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.random.Generator,
+            scale=(0.6, 1.7), sensor=True):
+    """Random scale + crop (biased to contain an object), flips, brightness/contrast, gamma, blur,
+    noise and, with `sensor`, the look of other cameras (low resolution upsampled, vignetting,
+    burned-in text). img uint8 [H, W, C] (a temporal stack: one geometry and gain for all channels,
+    independent noise); boxes [n, 5] (cls, x, y, w, h). Returns uint8 [out_h, out_w, C], boxes."""
+    import cv2
+
+    h0, w0, nch = img.shape
     s = float(np.exp(rng.uniform(np.log(scale[0]), np.log(scale[1]))))
     nw, nh = max(8, int(round(w0 * s))), max(8, int(round(h0 * s)))
     im = _resize(img, nw, nh)
@@ -111,7 +194,7 @@ def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.
     # pad to at least the output size (pad value 114, as the letterbox does)
     if nw < out_w or nh < out_h:
         pw, ph = max(out_w, nw), max(out_h, nh)
-        canvas = np.full((ph, pw), 114, np.uint8)
+        canvas = np.full((ph, pw, nch), 114, np.uint8)
         ox, oy = rng.integers(0, pw - nw + 1), rng.integers(0, ph - nh + 1)
         canvas[oy : oy + nh, ox : ox + nw] = im
         im = canvas
@@ -146,15 +229,27 @@ def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.
         im = im[::-1, :]
         b[:, 2] = out_h - b[:, 2] - b[:, 4]
     f = im.astype(np.float32)
-    # photometric: contrast/brightness around the mean, gamma, blur, noise
+    # another sensor: fewer pixels upsampled (softer edges), vignetting, overlay text
+    if sensor and rng.random() < 0.15:
+        r = rng.uniform(0.5, 0.8)
+        small = cv2.resize(f, (max(8, int(out_w * r)), max(8, int(out_h * r))), interpolation=cv2.INTER_AREA)
+        f = cv2.resize(small, (out_w, out_h), interpolation=cv2.INTER_LINEAR).reshape(out_h, out_w, nch)
+    # photometric: contrast/brightness around the mean, gamma, blur (one gain for the stack)
     if rng.random() < 0.8:
         m = f.mean()
         f = (f - m) * rng.uniform(0.5, 1.5) + m + rng.uniform(-40, 40)
     if rng.random() < 0.3:
         f = 255.0 * (np.clip(f, 0, 255) / 255.0) ** rng.uniform(0.7, 1.4)
     if rng.random() < 0.15:
-        f = cv2.GaussianBlur(f, (0, 0), rng.uniform(0.4, 1.0))
-    if rng.random() < 0.5:
+        f = cv2.GaussianBlur(f, (0, 0), rng.uniform(0.4, 1.0)).reshape(out_h, out_w, nch)
+    if sensor and rng.random() < 0.2:
+        yy, xx = np.mgrid[0:out_h, 0:out_w].astype(np.float32)
+        rr = ((xx - rng.uniform(0.3, 0.7) * out_w) ** 2 + (yy - rng.uniform(0.3, 0.7) * out_h) ** 2) / (
+            0.25 * (out_w**2 + out_h**2))
+        f = f * (1 - rng.uniform(0.1, 0.5) * rr)[..., None]
+    if sensor and rng.random() < 0.2:
+        _burn_text(f, rng)
+    if rng.random() < 0.5:  # sensor noise differs from frame to frame
         f = f + rng.normal(0, rng.uniform(1, 8), f.shape).astype(np.float32)
     return np.clip(f, 0, 255).astype(np.uint8), b.astype(np.float32)
 
@@ -164,10 +259,8 @@ if __name__ == "__main__":
 
     ap = argparse.ArgumentParser(description="decode the videos into training/.cache")
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    ap.add_argument("--train-step", type=int, default=3)
-    ap.add_argument("--val-step", type=int, default=3)
     a = ap.parse_args()
-    for split, step in (("train", a.train_step), ("val", a.val_step)):
-        d = build_cache(split, step, a.data)
-        fs = FrameSet(split, step, a.data)
-        print(split, d, len(fs), "frames", sum(len(b) for b in fs.boxes), "boxes")
+    for split in ("train", "val"):
+        d = build_cache(split, a.data)
+        fs = FrameSet(split, a.data)
+        print(split, d, len(fs), "frames", sum(len(b) for b in fs.boxes), "boxes", flush=True)

@@ -5,7 +5,11 @@
 
 Per class: AP50 and AP50-95 (101-point interpolated precision, IoU 0.50:0.05:0.95, greedy matching
 by score, each ground-truth box matched once), and precision / recall / F1 at IoU 0.5 for the
-detections scoring >= --conf. Candidates below 0.005 are dropped before NMS (at most 100 per frame). Decoding as the Rust side does it for the Ultralytics layout: the
+detections scoring >= --conf, the mean IoU of the drone boxes matched at IoU 0.5, a drone-vs-rest
+confusion table and the false drone boxes per 100 frames of the videos without a drone.
+`--history` picks the model's temporal input: `raw` (frame t with t-1, t-2 of its video, as the
+pipeline feeds a stream), `aligned` (the earlier frames shifted by the cached phase-correlation
+translation) or `still` (every frame alone: [t, t, t]). Candidates below 0.005 are dropped before NMS (at most 100 per frame). Decoding as the Rust side does it for the Ultralytics layout: the
 best class per candidate, score threshold, class-aware NMS, boxes mapped back through the
 centred letterbox to frame pixels. Evaluation runs ONNX Runtime on one thread; latency on
 --latency-threads (2) threads, input tensor only (no decode), after a warm-up.
@@ -116,21 +120,72 @@ def match(det_b, det_s, gt_b):
     return tp
 
 
-def evaluate(sess, frames: FrameSet, w, h, conf, iou, every=1, max_det=100):
+def confusion(b, s, c, gb, gc, conf, table):
+    """Drone-vs-rest: where each drone box >= conf lands (a drone, another class's object, the
+    background) and what became of each drone in the labels (found as drone, as another class,
+    missed). Boxes overlapping an object at IoU >= 0.3 count as on it (a 12 px bird boxed 2 px
+    off is still the bird)."""
+    pd = (c == 0) & (s >= conf)
+    if pd.any():
+        ious = iou_matrix(b[pd], gb) if len(gb) else np.zeros((pd.sum(), 0))
+        for row in ious:
+            j = int(np.argmax(row)) if len(row) else -1
+            if j >= 0 and row[j] >= 0.5 and gc[j] == 0:
+                table["drone_box_on"]["drone"] += 1
+            elif j >= 0 and row[j] >= 0.3:
+                table["drone_box_on"][CLASSES[gc[j]]] += 1
+            else:
+                table["drone_box_on"]["background"] += 1
+    keep = s >= conf
+    for j in np.where(gc == 0)[0]:
+        o = iou_matrix(gb[j : j + 1], b[keep])[0] if keep.any() else np.zeros(0)
+        hit = o >= 0.5
+        if (hit & (c[keep] == 0)).any():
+            table["drone_label"]["found_as_drone"] += 1
+        elif hit.any():
+            table["drone_label"]["found_as_other"] += 1
+        else:
+            table["drone_label"]["missed"] += 1
+
+
+def model_input(frames: FrameSet, i, w, h, history):
+    stack = frames.stack(i, aligned=history == "aligned", still=history == "still")
+    im, r, pad = letterbox(stack, w, h)
+    return im.transpose(2, 0, 1)[None].astype(np.float32) / 255.0, r, pad
+
+
+def evaluate(sess, frames: FrameSet, w, h, conf, iou, every=1, max_det=100, history="raw"):
     nc = len(CLASSES)
     dets = {c: {"tp": [], "s": []} for c in range(nc)}
     ngt = np.zeros(nc, int)
     inp_name = sess.get_inputs()[0].name
+    table = {"drone_box_on": {k: 0 for k in ["drone", *CLASSES[1:], "background"]},
+             "drone_label": {"found_as_drone": 0, "found_as_other": 0, "missed": 0}}
+    ious_matched = []
+    neg_frames, neg_drone_boxes = 0, 0
     t0 = time.time()
     n = 0
     for i in range(0, len(frames), every):
-        im, r, pad = letterbox(np.asarray(frames.frames[i]), w, h)
-        x = np.repeat(im[None, None].astype(np.float32) / 255.0, 3, 1)
+        x, r, pad = model_input(frames, i, w, h, history)
         out = sess.run(None, {inp_name: x})[0][0]
         b, s, c = decode(out, 0.005, iou, max_det, r, pad)
         g = frames.boxes[i]
         gb = np.stack([g[:, 1], g[:, 2], g[:, 1] + g[:, 3], g[:, 2] + g[:, 4]], 1) if len(g) else np.zeros((0, 4))
         gc = g[:, 0].astype(int)
+        confusion(b, s, c, gb, gc, conf, table)
+        if frames.video_class[i] != "DRONE":
+            neg_frames += 1
+            neg_drone_boxes += int(((c == 0) & (s >= conf)).sum())
+        dm = (c == 0) & (s >= conf)
+        if dm.any() and (gc == 0).any():
+            o = iou_matrix(b[dm], gb[gc == 0])
+            used = np.zeros(o.shape[1], bool)
+            for k in np.argsort(-s[dm], kind="stable"):
+                cand = np.where(~used & (o[k] >= 0.5))[0]
+                if len(cand):
+                    j = cand[np.argmax(o[k, cand])]
+                    used[j] = True
+                    ious_matched.append(o[k, j])
         for k in range(nc):
             dm, gm = c == k, gc == k
             ngt[k] += gm.sum()
@@ -138,7 +193,10 @@ def evaluate(sess, frames: FrameSet, w, h, conf, iou, every=1, max_det=100):
                 dets[k]["tp"].append(match(b[dm], s[dm], gb[gm]))
                 dets[k]["s"].append(s[dm])
         n += 1
-    res = {"size": f"{w}x{h}", "frames": n, "conf": conf, "nms_iou": iou, "classes": {}}
+    res = {"size": f"{w}x{h}", "frames": n, "history": history, "conf": conf, "nms_iou": iou, "classes": {},
+           "drone_mean_iou": round(float(np.mean(ious_matched)), 4) if ious_matched else None,
+           "false_drones_per_100_negative_frames": round(100 * neg_drone_boxes / max(neg_frames, 1), 3),
+           "negative_frames": neg_frames, "confusion": table}
     for k, name in enumerate(CLASSES):
         tp = np.concatenate(dets[k]["tp"]) if dets[k]["tp"] else np.zeros((0, len(IOUS)))
         s = np.concatenate(dets[k]["s"]) if dets[k]["s"] else np.zeros(0)
@@ -189,8 +247,8 @@ def main():
     ap.add_argument("--sizes", nargs="+", default=["320x256"])
     ap.add_argument("--conf", type=float, default=0.25)
     ap.add_argument("--iou", type=float, default=0.5)
-    ap.add_argument("--step", type=int, default=3, help="val frames: every STEP-th frame of each video")
-    ap.add_argument("--every", type=int, default=1, help="evaluate every EVERY-th cached frame")
+    ap.add_argument("--every", type=int, default=1, help="evaluate every EVERY-th labelled val frame")
+    ap.add_argument("--history", nargs="+", default=["raw"], choices=["raw", "aligned", "still"])
     ap.add_argument("--latency-threads", type=int, default=2)
     ap.add_argument("--latency-only", action="store_true")
     ap.add_argument("--no-latency", action="store_true")
@@ -203,16 +261,18 @@ def main():
         so = ort.SessionOptions()
         so.intra_op_num_threads = 1
         sess = ort.InferenceSession(str(a.model), so, providers=["CPUExecutionProvider"])
-        val = FrameSet("val", a.step)  # val split only
+        val = FrameSet("val")  # val split only
     for size in a.sizes:
         w, h = map(int, size.split("x"))
-        r = {}
-        if not a.latency_only:
-            r = evaluate(sess, val, w, h, a.conf, a.iou, a.every)
-        if not a.no_latency:
-            r["latency"] = latency(a.model, w, h, a.latency_threads)
-        results["sizes"][size] = r
-        print(json.dumps({size: r}), flush=True)
+        for history in a.history:
+            r = {}
+            if not a.latency_only:
+                r = evaluate(sess, val, w, h, a.conf, a.iou, a.every, history=history)
+            if not a.no_latency:
+                r["latency"] = latency(a.model, w, h, a.latency_threads)
+            key = size if len(a.history) == 1 else f"{size}/{history}"
+            results["sizes"][key] = r
+            print(json.dumps({key: r}), flush=True)
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(results, indent=1))

@@ -3,8 +3,8 @@
     .venv/bin/python export.py runs/r1/last.pt ../models/uavdet_ir.onnx
 
 Output `output0` [1, 4+nc, N], N = (H/4)*(W/4): rows 0..3 cx, cy, w, h in input pixels, rows 4..
-sigmoid class scores (3x3 peak-suppressed). Input `images` [1, 3, H, W] float in [0, 1], H and W
-multiples of 32.
+sigmoid class scores (3x3 peak-suppressed). Input `images` [1, 3, H, W] float in [0, 1]: grey
+frames [t, t-1, t-2] (a still image: [t, t, t]), H and W multiples of 32.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from data import CLASSES, FrameSet, letterbox
+from data import CLASSES, HISTORY, FrameSet, letterbox
 from model import MAX_STRIDE, Export, UAVDet
 
 
@@ -34,7 +34,8 @@ def main():
     torch.set_num_threads(1)
 
     net = UAVDet(len(CLASSES))
-    net.load_state_dict(torch.load(a.ckpt, map_location="cpu")["model"])
+    ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
+    net.load_state_dict(ck["ema"] if "ema" in ck else ck["model"])
     model = Export(net).eval()
     x = torch.zeros(1, 3, 256, 320)
     a.out.parent.mkdir(parents=True, exist_ok=True)
@@ -46,7 +47,7 @@ def main():
     m = onnx.load(str(a.out))
     names = {i: c for i, c in enumerate(CLASSES)}
     for k, v in {"names": str(names), "stride": str(MAX_STRIDE), "imgsz": "[256, 320]",
-                 "task": "detect", "description": "uavdet_ir: thermal drone/bird/airplane/helicopter detector",
+                 "task": "detect", "history": str(HISTORY), "description": "uavdet_ir: thermal drone/bird/airplane/helicopter detector",
                  "license": "MIT OR Apache-2.0"}.items():
         p = m.metadata_props.add()
         p.key, p.value = k, v
@@ -58,11 +59,11 @@ def main():
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     sess = ort.InferenceSession(str(a.out), so, providers=["CPUExecutionProvider"])
-    val = FrameSet("val", 3)
+    val = FrameSet("val")
     worst = 0.0
-    for (w, h), i in [((320, 256), 0), ((320, 256), 1000), ((160, 128), 2000), ((640, 512), 3000), ((256, 192), 4000)]:
-        im, _, _ = letterbox(np.asarray(val.frames[i]), w, h)
-        inp = np.repeat(im[None, None].astype(np.float32) / 255.0, 3, 1)
+    for (w, h), i in [((320, 256), 5), ((320, 256), 3000), ((160, 128), 6000), ((640, 512), 9000), ((256, 192), 12000)]:
+        im, _, _ = letterbox(val.stack(i), w, h)
+        inp = im.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
         with torch.no_grad():
             ref = model(torch.from_numpy(inp)).numpy()
         got = sess.run(None, {"images": inp})[0]

@@ -15,6 +15,9 @@ import torch
 from model import STRIDE
 
 ALPHA, BETA = 0.54, 0.54
+# Confusion weights: the focal loss's negative term counts this much more in the channel of another
+# class around an object's centre (a bird's spot in the drone channel is the costly mistake).
+HARD_NEG_DRONE, HARD_NEG_OTHER = 4.0, 2.0
 
 
 def _gauss(fw, fh, cx, cy, sx, sy):
@@ -25,13 +28,14 @@ def _gauss(fw, fh, cx, cy, sx, sy):
 
 def make_targets(boxes: np.ndarray, nc: int, h: int, w: int):
     """boxes [n, 5] (cls, x, y, w, h) in input px -> heat [nc, fh, fw], box [4, fh, fw] (x1y1x2y2),
-    weight [fh, fw]."""
+    weight [fh, fw], negative weight [nc, fh, fw] (confusion weights, 1 elsewhere)."""
     fh, fw = h // STRIDE, w // STRIDE
     heat = np.zeros((nc, fh, fw), np.float32)
     tbox = np.zeros((4, fh, fw), np.float32)
     wt = np.zeros((fh, fw), np.float32)
+    negw = np.ones((nc, fh, fw), np.float32)
     if len(boxes) == 0:
-        return heat, tbox, wt
+        return heat, tbox, wt, negw
     order = np.argsort(-(boxes[:, 3] * boxes[:, 4]))  # large first, small ones overwrite
     for k in order:
         c, x, y, bw, bh = boxes[k]
@@ -43,6 +47,10 @@ def make_targets(boxes: np.ndarray, nc: int, h: int, w: int):
         g = _gauss(fw, fh, ci + 0.5, cj + 0.5, sx, sy)
         heat[c] = np.maximum(heat[c], g)
         heat[c, cj, ci] = 1.0
+        spot = g > 0.3
+        for o in range(nc):
+            if o != c:
+                negw[o][spot] = np.maximum(negw[o][spot], HARD_NEG_DRONE if o == 0 else HARD_NEG_OTHER)
         # regression region: box shrunk by beta around its centre, plus the centre cell
         rx, ry = max(BETA * bw / 2 / STRIDE, 0.5), max(BETA * bh / 2 / STRIDE, 0.5)
         xs = np.arange(fw, dtype=np.float32) + 0.5
@@ -53,15 +61,17 @@ def make_targets(boxes: np.ndarray, nc: int, h: int, w: int):
         gr = gr / gr.sum() * np.log(max(bw * bh, 4.0))
         tbox[:, m] = np.array([x, y, x + bw, y + bh], np.float32)[:, None]
         wt[m] = gr[m]
-    return heat, tbox, wt
+    return heat, tbox, wt, negw
 
 
-def focal_loss(logits, target):
+def focal_loss(logits, target, negw=None):
     p = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
     pos = target.eq(1).float()
     neg = 1 - pos
     pos_l = -torch.log(p) * (1 - p) ** 2 * pos
     neg_l = -torch.log(1 - p) * p**2 * (1 - target) ** 4 * neg
+    if negw is not None:
+        neg_l = neg_l * negw
     npos = pos.sum().clamp(min=1)
     return (pos_l.sum() + neg_l.sum()) / npos
 

@@ -1,6 +1,8 @@
 """UAVDet-IR: a small anchor-free detector for small, dim targets in thermal frames.
 
-- Input [B, 3, H, W] in [0, 1] (grey replicated to 3 channels); the net averages the channels.
+- Input [B, 3, H, W] in [0, 1]: the grey frame and the two frames before it ([t, t-1, t-2]; a still
+  image is [t, t, t]). The net looks at the frame and its absolute differences to the two earlier
+  frames (frame dynamics, as the Anti-UAV 2025 track-1 winner does): small drones show by motion.
 - Stem without strided convolutions: space-to-depth (lossless 4x4 -> 16 channels) then convs at
   stride 4, so no pixel is skipped before the first learnt filter.
 - Backbone stages at strides 8, 16, 32, each entered by space-to-depth + 1x1 conv.
@@ -56,11 +58,11 @@ class Down(nn.Sequential):
 
 
 class UAVDet(nn.Module):
-    def __init__(self, nc=4, w=(24, 48, 80, 112), depth=(1, 1, 2, 1), head=32):
+    def __init__(self, nc=4, w=(16, 48, 80, 112), depth=(0, 1, 2, 1), head=24):
         super().__init__()
         self.nc = nc
         c4, c8, c16, c32 = w[0], w[1], w[2], w[3]
-        self.stem = nn.Sequential(SpaceToDepth(4), ConvBN(16, c4, 3))
+        self.stem = nn.Sequential(SpaceToDepth(4), ConvBN(16 * 3, c4, 3))
         self.s4 = nn.Sequential(*[Res(c4) for _ in range(depth[0])])
         self.s8 = Down(c4, c8, depth[1])
         self.s16 = Down(c8, c16, depth[2])
@@ -79,8 +81,11 @@ class UAVDet(nn.Module):
         nn.init.constant_(self.reg.bias, 0.0)
 
     def forward(self, x):
-        """x [B, 3, H, W] in [0, 1] -> (heat logits [B, nc, H/4, W/4], ltrb px [B, 4, H/4, W/4])."""
-        x = x.mean(1, keepdim=True) - 0.5
+        """x [B, 3, H, W] in [0, 1] ([t, t-1, t-2]) -> (heat logits [B, nc, H/4, W/4], ltrb px
+        [B, 4, H/4, W/4])."""
+        cur = x[:, 0:1]
+        # differences are a few grey levels: x4 brings them near the frame's own range
+        x = torch.cat([cur - 0.5, (cur - x[:, 1:2]).abs() * 4.0, (cur - x[:, 2:3]).abs() * 4.0], 1)
         p4 = self.s4(self.stem(x))
         p8 = self.s8(p4)
         p16 = self.s16(p8)

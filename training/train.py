@@ -1,10 +1,18 @@
-"""Train UAVDet-IR on the train split (one CPU thread by default; time-budgeted schedule).
+"""Train UAVDet-IR on the train split, resumably (step-based schedule, full checkpoints).
 
-    .venv/bin/python train.py --minutes 25 --out runs/r1
+    .venv/bin/python train.py --steps 12000 --ckpt checkpoints/v2.pt            # start or resume
+    .venv/bin/python train.py --steps 12000 --ckpt checkpoints/v2.pt --minutes 60  # stop after 60 min
 
-The learning-rate schedule (warm-up then cosine) follows the fraction of the time budget used,
-so a run ends on time whatever the speed of the machine. Weights are averaged (EMA) and the EMA
-weights are saved as `OUT/last.pt` every few minutes and at the end.
+The learning rate follows warm-up then cosine over `--steps`, so a run split over several sittings
+(or machines) follows the same schedule as one run. The checkpoint holds the weights, the EMA
+weights, the optimiser state, the step, the data-order RNG state and the loss curve; it is written
+every `--save-min` minutes and at the end, so an interrupted run loses at most that much. EMA
+snapshots every `--snapshot-every` steps (runs/<name>/snap_<step>.pt) give the learning curve.
+
+Sampling: half the crops come from drone videos and half from bird/airplane/helicopter videos
+(equal per class), so the hard negatives are seen as often as the drones. Each crop is a temporal
+stack [t, t-g, t-2g] (g = 1, sometimes 2 for lower frame rates), aligned by the cached
+phase-correlation shifts with p = `--p-aligned`, and a still image [t, t, t] with p = `--p-still`.
 """
 
 from __future__ import annotations
@@ -28,52 +36,78 @@ from data import CLASSES, FrameSet, augment
 from loss import focal_loss, giou_loss, make_targets
 from model import UAVDet, n_params
 
+DRONE_SHARE = 0.5  # of the crops drawn from drone videos; the rest split equally by other class
 
-def batch(fs: FrameSet, idx, w, h, rng, nc):
-    imgs, heats, boxes, wts = [], [], [], []
+
+def sampling_weights(fs: FrameSet) -> np.ndarray:
+    cls = np.array(fs.video_class)
+    w = np.zeros(len(fs))
+    others = [c for c in np.unique(cls) if c != "DRONE"]
+    for c in np.unique(cls):
+        m = cls == c
+        share = DRONE_SHARE if c == "DRONE" else (1 - DRONE_SHARE) / len(others)
+        w[m] = share / m.sum()
+    return w / w.sum()
+
+
+def batch(fs: FrameSet, idx, w, h, rng, nc, p_aligned, p_still):
+    imgs, heats, boxes, wts, negs = [], [], [], [], []
     for i in idx:
-        im, b = augment(np.asarray(fs.frames[i]), fs.boxes[i], w, h, rng)
-        ht, tb, wt = make_targets(b, nc, h, w)
+        gap = 2 if rng.random() < 0.2 else 1
+        still = rng.random() < p_still
+        stack = fs.stack(int(i), gap=gap, aligned=rng.random() < p_aligned, still=still)
+        im, b = augment(stack, fs.boxes[i], w, h, rng)
+        if still:  # a still image's history is exact copies, noise included
+            im[..., 1:] = im[..., :1]
+        ht, tb, wt, ng = make_targets(b, nc, h, w)
         imgs.append(im)
         heats.append(ht)
         boxes.append(tb)
         wts.append(wt)
-    x = torch.from_numpy(np.stack(imgs)).float().div_(255.0).unsqueeze(1).expand(-1, 3, -1, -1)
-    return x, torch.from_numpy(np.stack(heats)), torch.from_numpy(np.stack(boxes)), torch.from_numpy(np.stack(wts))
+        negs.append(ng)
+    x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float().div_(255.0)
+    return (x, torch.from_numpy(np.stack(heats)), torch.from_numpy(np.stack(boxes)),
+            torch.from_numpy(np.stack(wts)), torch.from_numpy(np.stack(negs)))
+
+
+def lr_at(step, total, base, warm=0.03):
+    frac = step / total
+    if frac < warm:
+        return base * frac / warm
+    return base * (0.5 * (1 + math.cos(math.pi * (frac - warm) / (1 - warm))) * 0.95 + 0.05)
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--minutes", type=float, default=25)
+    ap.add_argument("--steps", type=int, required=True, help="length of the schedule, in steps")
+    ap.add_argument("--ckpt", type=Path, required=True, help="checkpoint to resume from and write")
+    ap.add_argument("--minutes", type=float, default=0, help="stop (resumably) after this long; 0 = run to the end")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--crop", default="256x192", help="training crop WxH (multiples of 32)")
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--wd", type=float, default=5e-4)
     ap.add_argument("--box-weight", type=float, default=5.0)
-    ap.add_argument("--step", type=int, default=3, help="use every STEP-th frame of the train videos")
+    ap.add_argument("--p-aligned", type=float, default=0.5)
+    ap.add_argument("--p-still", type=float, default=0.15)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--init", type=Path, help="start from these weights (fine-tune)")
-    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--save-min", type=float, default=5)
+    ap.add_argument("--snapshot-every", type=int, default=1000)
+    ap.add_argument("--runs", type=Path, default=Path("runs"))
     a = ap.parse_args()
 
     torch.set_num_threads(a.threads)
-    torch.manual_seed(a.seed)
     try:
         import cv2
 
         cv2.setNumThreads(1)
     except ImportError:
         pass
-    rng = np.random.default_rng(a.seed)
     cw, ch = map(int, a.crop.split("x"))
-    a.out.mkdir(parents=True, exist_ok=True)
-
-    fs = FrameSet("train", a.step)  # train split only; val is never read here
+    fs = FrameSet("train")  # train split only; val is never read here
+    weights = sampling_weights(fs)
     nc = len(CLASSES)
     net = UAVDet(nc)
-    if a.init:
-        net.load_state_dict(torch.load(a.init, map_location="cpu")["model"])
     ema = copy.deepcopy(net).eval()
     for p in ema.parameters():
         p.requires_grad_(False)
@@ -81,41 +115,57 @@ def main():
     no_decay = [p for n, p in net.named_parameters() if p.ndim <= 1]
     opt = torch.optim.AdamW([{"params": decay, "weight_decay": a.wd}, {"params": no_decay, "weight_decay": 0}],
                             lr=a.lr, betas=(0.9, 0.99))
-    budget = a.minutes * 60
+    rng = np.random.default_rng(a.seed)
+    torch.manual_seed(a.seed)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    info = {"args": {k: str(v) for k, v in vars(a).items()}, "params": n_params(net), "train_frames": len(fs),
-            "commit": commit}
-    if a.init and (a.init.parent / "info.json").exists():
-        prev = json.loads((a.init.parent / "info.json").read_text())
-        info["init_run"] = {k: prev.get(k) for k in ("args", "steps", "images", "wall_s", "init_run")}
-    print(json.dumps(info), flush=True)
-    (a.out / "info.json").write_text(json.dumps(info, indent=1))
+    state = {"step": 0, "images": 0, "wall_s": 0.0, "curve": [], "sittings": []}
+    if a.ckpt.exists():
+        ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
+        net.load_state_dict(ck["model"])
+        ema.load_state_dict(ck["ema"])
+        opt.load_state_dict(ck["opt"])
+        rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        state = ck["state"]
+        print(f"resumed {a.ckpt} at step {state['step']} ({state['images']} images)", flush=True)
+    state["sittings"].append({"start_step": state["step"], "commit": commit, "threads": a.threads,
+                              "args": {k: str(v) for k, v in vars(a).items()}})
+    name = a.ckpt.stem
+    (a.runs / name).mkdir(parents=True, exist_ok=True)
+    print(json.dumps({"params": n_params(net), "train_frames": len(fs), "steps": a.steps, "commit": commit}), flush=True)
+
+    def save():
+        a.ckpt.parent.mkdir(parents=True, exist_ok=True)
+        tmp = a.ckpt.with_suffix(".tmp")
+        torch.save({"model": net.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(),
+                    "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "state": state,
+                    "arch": {"nc": nc, "history": 2}}, tmp)
+        tmp.replace(a.ckpt)
 
     t0 = time.time()
+    wall0 = state["wall_s"]
     last_save = t0
-    step, seen = 0, 0
     run = {"loss": 0.0, "heat": 0.0, "box": 0.0, "n": 0}
-    warm = 0.03
-    while True:
-        frac = (time.time() - t0) / budget
-        if frac >= 1:
+    while state["step"] < a.steps:
+        if a.minutes and time.time() - t0 > a.minutes * 60:
             break
-        lr = a.lr * (frac / warm if frac < warm else 0.5 * (1 + math.cos(math.pi * (frac - warm) / (1 - warm))) * 0.95 + 0.05)
+        lr = lr_at(state["step"], a.steps, a.lr)
         for g in opt.param_groups:
             g["lr"] = lr
-        idx = rng.integers(0, len(fs), a.batch)
-        x, th, tb, tw = batch(fs, idx, cw, ch, rng, nc)
+        idx = rng.choice(len(fs), a.batch, p=weights)
+        x, th, tb, tw, tn = batch(fs, idx, cw, ch, rng, nc, a.p_aligned, a.p_still)
         net.train()
         heat, ltrb = net(x)
-        lh = focal_loss(heat, th)
+        lh = focal_loss(heat, th, tn)
         lb = giou_loss(ltrb, tb, tw)
         loss = lh + a.box_weight * lb
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
         opt.step()
-        step += 1
-        seen += len(idx)
+        state["step"] += 1
+        state["images"] += len(idx)
+        step = state["step"]
         d = min(0.999, (1 + step) / (10 + step))
         with torch.no_grad():
             for pe, pn in zip(ema.state_dict().values(), net.state_dict().values()):
@@ -130,17 +180,23 @@ def main():
         if step % 50 == 0:
             el = time.time() - t0
             n = run.pop("n")
+            row = {"step": step, "images": state["images"], "lr": lr, **{k: round(v / n, 4) for k, v in run.items()}}
+            state["curve"].append(row)
             print(f"step {step} t {el/60:.1f}m lr {lr:.2e} " + " ".join(f"{k} {v/n:.4f}" for k, v in run.items())
-                  + f" img/s {seen/el:.1f}", flush=True)
+                  + f" img/s {(state['images'] - state['sittings'][-1]['start_step'] * a.batch) / el:.1f}", flush=True)
             run = {"loss": 0.0, "heat": 0.0, "box": 0.0, "n": 0}
-        if time.time() - last_save > 300:
-            torch.save({"model": ema.state_dict(), "step": step}, a.out / "last.pt")
+        if step % a.snapshot_every == 0:
+            torch.save({"model": ema.state_dict(), "step": step, "images": state["images"]},
+                       a.runs / name / f"snap_{step:06d}.pt")
+        if time.time() - last_save > a.save_min * 60:
+            state["wall_s"] = wall0 + time.time() - t0
+            save()
             last_save = time.time()
-    el = time.time() - t0
-    torch.save({"model": ema.state_dict(), "step": step}, a.out / "last.pt")
-    info.update({"steps": step, "images": seen, "wall_s": round(el, 1)})
-    (a.out / "info.json").write_text(json.dumps(info, indent=1))
-    print(f"done {step} steps {seen} images in {el/60:.1f} min", flush=True)
+    state["wall_s"] = wall0 + time.time() - t0
+    save()
+    torch.save({"model": ema.state_dict(), "step": state["step"], "images": state["images"]}, a.runs / name / "last.pt")
+    print(f"stopped at step {state['step']} of {a.steps}, {state['images']} images, "
+          f"{state['wall_s']/60:.1f} min in all", flush=True)
 
 
 if __name__ == "__main__":
