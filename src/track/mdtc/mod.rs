@@ -1,101 +1,29 @@
 //! MDTC: detect-verify-track of one target (Cao et al., "Anti-UAV Target Tracking with Motion
 //! Association Integration", Electronics 2026).
+//!
+//! Per frame, as the paper: data filter (theta_d) -> Kalman motion association with IoU levels
+//! (sigma_m, sigma_l) -> NCC verification (tau_R) -> explicit absent. Beyond the paper, each
+//! behind its own key (all off in `config/mdtc-paper.toml`):
+//! - confirmation of new tracks (`confirm_frames`), the class veto, NCC-backed coasting;
+//! - track ownership (`motion_gate`, `switch_frames`): while a track exists, a confident box far
+//!   from its prediction is a challenger, which replaces the track only once it persists;
+//! - track-level class evidence (`class_evidence`, [`evidence`]): the target is reported only
+//!   while the track's drone-vs-rest log-odds reach `evidence_thresh`.
+
+mod config;
+pub mod evidence;
 
 use std::collections::VecDeque;
 
-use serde::{Deserialize, Serialize};
-
+pub use self::config::{MdtcConfig, VerifiedOutput, VerifyAgainst};
+use self::evidence::{ClassEvidence, frame_evidence, rival_score};
 use super::kalman::XysrFilter;
 use super::{FrameContext, TargetResult, TargetState, Tracker, TrackerError, TrackerOutput};
 use crate::core::{BBox, ClassId, Detection, Frame};
 use crate::verify::ncc::{self, Patch};
 
-/// What a medium-IoU candidate is compared with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum VerifyAgainst {
-    /// The patch under the last reliable box, kept from that box's frame.
-    Reference,
-    /// The current frame's patch under the predicted box.
-    Predicted,
-}
-
-/// Which box a verified candidate outputs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum VerifiedOutput {
-    Candidate,
-    Predicted,
-}
-
-/// `[mdtc]` in the config; see `config/default.toml` for each key's meaning.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MdtcConfig {
-    pub target_classes: Vec<String>,
-    pub candidate_min_score: f32,
-    pub det_thresh: f32,
-    pub sigma_m: f64,
-    pub sigma_l: f64,
-    pub ncc_thresh: f64,
-    pub repository_size: usize,
-    pub verify_against: VerifyAgainst,
-    pub verified_output: VerifiedOutput,
-    pub predict_without_candidates: bool,
-    pub max_predict_frames: u32,
-    pub confirm_frames: u32,
-    pub class_veto_iou: f64,
-    pub coast_frames: u32,
-}
-
-impl MdtcConfig {
-    /// Checks ranges; the error names the key.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let unit = |key: &'static str, v: f64| {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err((key, format!("{v} is not in [0, 1]")))
-            }
-        };
-        unit("candidate_min_score", self.candidate_min_score as f64)?;
-        unit("det_thresh", self.det_thresh as f64)?;
-        unit("sigma_m", self.sigma_m)?;
-        unit("sigma_l", self.sigma_l)?;
-        unit("class_veto_iou", self.class_veto_iou)?;
-        if !(-1.0..=1.0).contains(&self.ncc_thresh) {
-            return Err((
-                "ncc_thresh",
-                format!("{} is not in [-1, 1]", self.ncc_thresh),
-            ));
-        }
-        if self.sigma_l > self.sigma_m {
-            return Err((
-                "sigma_l",
-                format!("{} is above sigma_m ({})", self.sigma_l, self.sigma_m),
-            ));
-        }
-        if self.candidate_min_score > self.det_thresh {
-            return Err(("candidate_min_score", "is above det_thresh".into()));
-        }
-        if self.repository_size == 0 {
-            return Err(("repository_size", "must be at least 1".into()));
-        }
-        if self.confirm_frames == 0 {
-            return Err((
-                "confirm_frames",
-                "must be at least 1 (1 = report at once)".into(),
-            ));
-        }
-        if self.target_classes.is_empty() {
-            return Err(("target_classes", "needs at least one class".into()));
-        }
-        Ok(())
-    }
-}
-
-/// The motion track behind the target: the filter and the appearance kept from its last
-/// reliable (confirmed) box.
+/// The motion track behind the target: the filter, the appearance kept from its last
+/// reliable (confirmed) box, and its class evidence.
 struct MotionTrack {
     filter: XysrFilter,
     /// Patch under the last reliable box, cut from that box's own frame.
@@ -104,6 +32,25 @@ struct MotionTrack {
     frames_unmatched: u32,
     /// Consecutive frames output from the prediction alone (coasting improvement).
     coasted: u32,
+    evidence: ClassEvidence,
+}
+
+impl MotionTrack {
+    fn start(bbox: &BBox, reference: Option<Patch>, evidence: ClassEvidence) -> Self {
+        Self {
+            filter: XysrFilter::new(bbox),
+            reference,
+            frames_unmatched: 0,
+            coasted: 0,
+            evidence,
+        }
+    }
+
+    fn measured(&mut self, bbox: &BBox) {
+        self.filter.update(bbox);
+        self.frames_unmatched = 0;
+        self.coasted = 0;
+    }
 }
 
 /// A not yet reported new target (only when `confirm_frames` > 1).
@@ -112,8 +59,13 @@ struct Tentative {
     hits: u32,
 }
 
-/// MDTC for one stream. Per frame: data filter (theta_d) -> Kalman motion association with
-/// IoU levels (sigma_m, sigma_l) -> NCC verification (tau_R) -> explicit absent.
+/// A confident candidate outside the track's motion gate, waiting to replace the track.
+struct Challenger {
+    bbox: BBox,
+    hits: u32,
+    evidence: ClassEvidence,
+}
+
 /// Maps class names (case-insensitive) to the detector's class ids; an unknown name is an error.
 pub fn resolve_classes(
     names: &[String],
@@ -136,11 +88,22 @@ pub fn resolve_classes(
         .collect()
 }
 
+/// The highest-scoring of `dets`.
+fn best<'d>(dets: impl IntoIterator<Item = &'d Detection>) -> Option<&'d Detection> {
+    dets.into_iter()
+        .fold(None, |acc: Option<&Detection>, d| match acc {
+            Some(b) if b.score >= d.score => acc,
+            _ => Some(d),
+        })
+}
+
+/// MDTC for one stream.
 pub struct Mdtc {
     config: MdtcConfig,
     target_ids: Vec<ClassId>,
     track: Option<MotionTrack>,
     tentative: Option<Tentative>,
+    challenger: Option<Challenger>,
     /// Position repository: the latest reliable boxes, bounded by `repository_size`.
     repository: VecDeque<BBox>,
 }
@@ -154,6 +117,7 @@ impl Mdtc {
             target_ids,
             track: None,
             tentative: None,
+            challenger: None,
             repository: VecDeque::new(),
         })
     }
@@ -161,6 +125,11 @@ impl Mdtc {
     /// The latest reliable boxes, oldest first.
     pub fn repository(&self) -> impl Iterator<Item = &BBox> {
         self.repository.iter()
+    }
+
+    /// The current track's class evidence (log-odds), when there is a track.
+    pub fn evidence(&self) -> Option<f64> {
+        self.track.as_ref().map(|t| t.evidence.log_odds())
     }
 
     /// Step 1, data filter: target-class boxes above the candidate floor, minus those another
@@ -183,34 +152,56 @@ impl Mdtc {
             .collect()
     }
 
+    /// The evidence `det` adds: its target score against the strongest other class on its box.
+    fn evidence_of(&self, det: &Detection, detections: &[Detection]) -> f64 {
+        let rival = rival_score(&det.bbox, detections, &self.target_ids);
+        frame_evidence(det.score, rival, self.config.candidate_min_score)
+    }
+
+    /// Adds `det` (just matched to the track) to the track's class evidence.
+    fn observe(&mut self, det: &Detection, detections: &[Detection]) {
+        let e = self.evidence_of(det, detections);
+        let decay = self.config.evidence_decay;
+        if let Some(track) = self.track.as_mut() {
+            track.evidence.observe(e, decay);
+        }
+    }
+
+    fn remember(&mut self, bbox: BBox) {
+        if self.repository.len() == self.config.repository_size {
+            self.repository.pop_front();
+        }
+        self.repository.push_back(bbox);
+    }
+
     /// A confirmed detection: update or start the track, refresh appearance and repository.
-    fn confirm(&mut self, det: &Detection, frame: Option<&Frame>) -> TargetResult {
+    fn confirm(
+        &mut self,
+        det: &Detection,
+        detections: &[Detection],
+        frame: Option<&Frame>,
+    ) -> TargetResult {
         let reference = frame.and_then(|f| Patch::extract(f.gray(), &det.bbox));
         if self.track.is_none() && !self.tentative_passes(&det.bbox) {
             return TargetResult::absent();
         }
         match &mut self.track {
             Some(track) => {
-                track.filter.update(&det.bbox);
-                track.frames_unmatched = 0;
-                track.coasted = 0;
+                track.measured(&det.bbox);
                 if reference.is_some() {
                     track.reference = reference;
                 }
             }
             None => {
-                self.track = Some(MotionTrack {
-                    filter: XysrFilter::new(&det.bbox),
+                self.track = Some(MotionTrack::start(
+                    &det.bbox,
                     reference,
-                    frames_unmatched: 0,
-                    coasted: 0,
-                });
+                    ClassEvidence::new(),
+                ));
             }
         }
-        if self.repository.len() == self.config.repository_size {
-            self.repository.pop_front();
-        }
-        self.repository.push_back(det.bbox);
+        self.observe(det, detections);
+        self.remember(det.bbox);
         result(TargetState::Confirmed, det.bbox, det, None)
     }
 
@@ -230,10 +221,59 @@ impl Mdtc {
         }
     }
 
-    /// Steps 2-3 for a frame whose best candidate is below theta_d.
+    /// Whether `bbox` is inside the motion gate around `pred`.
+    fn in_gate(&self, pred: &BBox, bbox: &BBox) -> bool {
+        let [px, py] = pred.centre();
+        let [bx, by] = bbox.centre();
+        let radius = self.config.motion_gate * pred.w.max(pred.h);
+        (self.config.sigma_l > 0.0 && pred.iou(bbox) >= self.config.sigma_l)
+            || (px - bx).hypot(py - by) <= radius
+    }
+
+    /// Track ownership: the best confident candidate outside the gate challenges the track; once
+    /// it has persisted `switch_frames` frames it becomes the track (returned as this frame's
+    /// result).
+    fn challenge(
+        &mut self,
+        det: Option<&Detection>,
+        detections: &[Detection],
+        frame: Option<&Frame>,
+    ) -> Option<TargetResult> {
+        let Some(det) = det else {
+            self.challenger = None;
+            return None;
+        };
+        let (hits, mut evidence) = match self.challenger.take() {
+            Some(c) if c.bbox.iou(&det.bbox) > 0.0 || self.in_gate(&c.bbox, &det.bbox) => {
+                (c.hits + 1, c.evidence)
+            }
+            _ => (1, ClassEvidence::new()),
+        };
+        evidence.observe(
+            self.evidence_of(det, detections),
+            self.config.evidence_decay,
+        );
+        if hits < self.config.switch_frames {
+            self.challenger = Some(Challenger {
+                bbox: det.bbox,
+                hits,
+                evidence,
+            });
+            return None;
+        }
+        let reference = frame.and_then(|f| Patch::extract(f.gray(), &det.bbox));
+        self.track = Some(MotionTrack::start(&det.bbox, reference, evidence));
+        self.tentative = None;
+        self.remember(det.bbox);
+        Some(result(TargetState::Confirmed, det.bbox, det, None))
+    }
+
+    /// Steps 2-3 for a frame whose best candidate is below theta_d (or, with a motion gate,
+    /// outside it).
     fn associate(
         &mut self,
         candidates: &[&Detection],
+        detections: &[Detection],
         predicted: Option<BBox>,
         frame: Option<&Frame>,
     ) -> TargetResult {
@@ -251,9 +291,8 @@ impl Mdtc {
             return self.coast(pred, frame);
         };
         if iou >= self.config.sigma_m {
-            track.filter.update(&det.bbox);
-            track.frames_unmatched = 0;
-            track.coasted = 0;
+            track.measured(&det.bbox);
+            self.observe(det, detections);
             return result(TargetState::Associated, det.bbox, det, None);
         }
         if iou < self.config.sigma_l {
@@ -270,9 +309,8 @@ impl Mdtc {
         if ncc.is_some_and(|v| v >= self.config.ncc_thresh) {
             // The filter always takes the candidate as its measurement; only the reported box
             // follows `verified_output`.
-            track.filter.update(&det.bbox);
-            track.frames_unmatched = 0;
-            track.coasted = 0;
+            track.measured(&det.bbox);
+            self.observe(det, detections);
             let out = match self.config.verified_output {
                 VerifiedOutput::Candidate => det.bbox,
                 VerifiedOutput::Predicted => pred,
@@ -333,6 +371,52 @@ impl Mdtc {
         }
         predicted
     }
+
+    /// The paper's step: the best confident candidate is the target, else association.
+    fn step_any_confident(
+        &mut self,
+        candidates: &[&Detection],
+        detections: &[Detection],
+        predicted: Option<BBox>,
+        frame: Option<&Frame>,
+    ) -> TargetResult {
+        match best(candidates.iter().copied()) {
+            Some(det) if det.score >= self.config.det_thresh => {
+                self.confirm(det, detections, frame)
+            }
+            _ => {
+                if self.track.is_none() {
+                    // A confident detection is needed to start; a broken run of them restarts.
+                    self.tentative = None;
+                }
+                self.associate(candidates, detections, predicted, frame)
+            }
+        }
+    }
+
+    /// With a track and a motion gate: confident candidates inside the gate confirm it, the best
+    /// one outside challenges it, and the rest goes to association.
+    fn step_owned(
+        &mut self,
+        candidates: &[&Detection],
+        detections: &[Detection],
+        pred: BBox,
+        frame: Option<&Frame>,
+    ) -> TargetResult {
+        let confident = candidates
+            .iter()
+            .copied()
+            .filter(|d| d.score >= self.config.det_thresh);
+        let (inside, outside): (Vec<&Detection>, Vec<&Detection>) =
+            confident.partition(|d| self.in_gate(&pred, &d.bbox));
+        if let Some(took_over) = self.challenge(best(outside), detections, frame) {
+            return took_over;
+        }
+        match best(inside) {
+            Some(det) => self.confirm(det, detections, frame),
+            None => self.associate(candidates, detections, Some(pred), frame),
+        }
+    }
 }
 
 fn result(state: TargetState, bbox: BBox, det: &Detection, ncc: Option<f64>) -> TargetResult {
@@ -349,22 +433,27 @@ impl Tracker for Mdtc {
     fn update(&mut self, ctx: &FrameContext<'_>, detections: &[Detection]) -> TrackerOutput {
         let candidates = self.candidates(detections);
         let predicted = self.predict(!candidates.is_empty());
-        let best = candidates
-            .iter()
-            .copied()
-            .fold(None, |acc: Option<&Detection>, d| match acc {
-                Some(b) if b.score >= d.score => acc,
-                _ => Some(d),
-            });
-        let out = match best {
-            Some(det) if det.score >= self.config.det_thresh => self.confirm(det, ctx.frame),
+        let owned = self.config.motion_gate > 0.0 && self.track.is_some();
+        let out = match predicted {
+            Some(pred) if owned => self.step_owned(&candidates, detections, pred, ctx.frame),
             _ => {
-                if self.track.is_none() {
-                    // A confident detection is needed to start; a broken run of them restarts.
-                    self.tentative = None;
-                }
-                self.associate(&candidates, predicted, ctx.frame)
+                self.challenger = None;
+                self.step_any_confident(&candidates, detections, predicted, ctx.frame)
             }
+        };
+        // Class evidence decides whether the track's answer is reported at all.
+        let doubtful = self.config.class_evidence
+            && self
+                .track
+                .as_ref()
+                .is_some_and(|t| t.evidence.log_odds() < self.config.evidence_thresh);
+        let out = if doubtful {
+            TargetResult {
+                ncc: out.ncc,
+                ..TargetResult::absent()
+            }
+        } else {
+            out
         };
         TrackerOutput::Single(out)
     }
@@ -387,9 +476,11 @@ mod tests {
         ["drone", "bird"].map(String::from).to_vec()
     }
 
+    /// MDTC as the paper has it (config/mdtc-paper.toml), with `sets` on top.
     fn mdtc(sets: &[&str]) -> Mdtc {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        Mdtc::new(Config::load(None, &sets).unwrap().mdtc, &names()).unwrap()
+        let paper = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/mdtc-paper.toml");
+        Mdtc::new(Config::load(Some(&paper), &sets).unwrap().mdtc, &names()).unwrap()
     }
 
     /// A dark sky with a warm blob (drone-like) centred in `blob`, and optionally a flat square.
@@ -637,6 +728,96 @@ mod tests {
             step(&mut t, &frame(3, None, None), &[]).state,
             TargetState::Absent
         );
+    }
+
+    #[test]
+    fn paper_lets_any_confident_box_take_over_an_owned_track_waits() {
+        // A confident box far from the track (a bird across the frame) for three frames.
+        let far = |i: u64| det(70.0, 40.0 + i as f64, 0.8, 0);
+        let mut paper = mdtc(&[]);
+        warm_up(&mut paper);
+        let r = step(&mut paper, &frame(3, None, None), &[far(3)]);
+        assert_eq!(
+            (r.state, r.bbox),
+            (TargetState::Confirmed, Some(far(3).bbox))
+        );
+
+        let mut owned = mdtc(&["mdtc.motion_gate=2.0", "mdtc.switch_frames=3"]);
+        warm_up(&mut owned);
+        for i in 3..5 {
+            let r = step(&mut owned, &frame(i, None, None), &[far(i)]);
+            assert_eq!(
+                r.state,
+                TargetState::Absent,
+                "frame {i}: the challenger waits"
+            );
+        }
+        // The third consecutive frame replaces the track.
+        let r = step(&mut owned, &frame(5, None, None), &[far(5)]);
+        assert_eq!(
+            (r.state, r.bbox),
+            (TargetState::Confirmed, Some(far(5).bbox))
+        );
+        // Now the challenger owns the target: a box at the old place is the far one now.
+        let r = step(
+            &mut owned,
+            &frame(6, None, None),
+            &[det(32.0, 20.0, 0.9, 0)],
+        );
+        assert_eq!(r.state, TargetState::Absent);
+    }
+
+    #[test]
+    fn an_owned_track_takes_confident_boxes_in_its_gate_and_ignores_a_far_one() {
+        let mut t = mdtc(&["mdtc.motion_gate=2.0"]);
+        warm_up(&mut t);
+        // The true drone where predicted, and a more confident bird-like box far away.
+        let near = det(26.0, 20.0, 0.6, 0);
+        let r = step(
+            &mut t,
+            &frame(3, Some(near.bbox), None),
+            &[near, det(75.0, 45.0, 0.95, 0)],
+        );
+        assert_eq!((r.state, r.bbox), (TargetState::Confirmed, Some(near.bbox)));
+        // A challenger that does not persist (it jumps) never takes over.
+        for i in 4..10u64 {
+            let near = det(20.0 + 2.0 * i as f64, 20.0, 0.6, 0);
+            let jumpy = det(if i % 2 == 0 { 75.0 } else { 5.0 }, 50.0, 0.95, 0);
+            let r = step(&mut t, &frame(i, Some(near.bbox), None), &[near, jumpy]);
+            assert_eq!(r.bbox, Some(near.bbox), "frame {i}");
+        }
+    }
+
+    #[test]
+    fn class_evidence_hides_a_track_the_detector_also_calls_a_bird() {
+        let on = ["mdtc.class_evidence=true", "mdtc.evidence_thresh=3.0"];
+        let mut t = mdtc(&on);
+        // A 0.4 drone box that a 0.6 bird box claims, frame after frame: never reported.
+        for i in 0..6u64 {
+            let x = 20.0 + 2.0 * i as f64;
+            let r = step(
+                &mut t,
+                &frame(i, None, None),
+                &[det(x, 20.0, 0.4, 0), det(x + 0.5, 20.0, 0.6, 1)],
+            );
+            assert_eq!(r.state, TargetState::Absent, "frame {i}");
+        }
+        assert!(t.evidence().unwrap() < 0.0);
+        // A confident drone nobody else claims is reported from its first box.
+        let mut t = mdtc(&on);
+        let d = det(20.0, 20.0, 0.8, 0);
+        assert_eq!(
+            step(&mut t, &frame(0, Some(d.bbox), None), &[d]).state,
+            TargetState::Confirmed
+        );
+        // The paper reports the claimed box as the drone.
+        let mut paper = mdtc(&[]);
+        let r = step(
+            &mut paper,
+            &frame(0, None, None),
+            &[det(20.0, 20.0, 0.4, 0), det(20.5, 20.0, 0.6, 1)],
+        );
+        assert_eq!(r.state, TargetState::Confirmed);
     }
 
     #[test]
