@@ -43,8 +43,15 @@ fn bench_updates(c: &mut Criterion) {
         width: 1920,
         height: 1080,
         frame: None,
+        timestamp: None,
+        dt: None,
+        camera_motion: None,
     };
-    for tracker in ["sort", "bytetrack", "ocsort", "botsort", "oada"] {
+    for tracker in uavtrack::track::REGISTRY
+        .iter()
+        .filter(|e| !e.single_target)
+        .map(|e| e.name)
+    {
         let mut group = c.benchmark_group(format!("update/{tracker}"));
         group.sample_size(20);
         group.measurement_time(std::time::Duration::from_secs(3));

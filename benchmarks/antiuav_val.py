@@ -25,26 +25,36 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release" / "uavtrack"
 
-# (label, tracker, --set overrides). The first MDTC row is the paper's behaviour.
+# (label, tracker, config overlay or None, --set overrides). "paper" rows start from
+# config/mdtc-paper.toml (the paper's exact MDTC); "(d) default" is config/default.toml as shipped.
+PAPER = str(ROOT / "config" / "mdtc-paper.toml")
+GATE = ["mdtc.motion_gate=2.0", "mdtc.switch_frames=3", "mdtc.max_predict_frames=30"]
+EVIDENCE = ["mdtc.class_evidence=true", "mdtc.evidence_decay=0.9", "mdtc.evidence_thresh=3.0"]
 VARIANTS = [
-    ("(a) best detection >= theta_d", "best_detection", []),
-    ("(b) MDTC, paper defaults", "mdtc", []),
-    ("MDTC verify vs predicted patch", "mdtc", ["mdtc.verify_against=predicted"]),
-    ("MDTC output predicted box", "mdtc", ["mdtc.verified_output=predicted"]),
-    ("MDTC filter waits w/o candidates", "mdtc", ["mdtc.predict_without_candidates=false"]),
-    ("MDTC max_predict_frames=30", "mdtc", ["mdtc.max_predict_frames=30"]),
-    ("MDTC + confirm_frames=3", "mdtc", ["mdtc.confirm_frames=3"]),
-    ("MDTC + class_veto_iou=0.5", "mdtc", ["mdtc.class_veto_iou=0.5"]),
-    ("MDTC + coast_frames=10", "mdtc", ["mdtc.coast_frames=10"]),
-    ("MDTC + veto + coast 10", "mdtc", ["mdtc.class_veto_iou=0.5", "mdtc.coast_frames=10"]),
-    ("MDTC + confirm 3 + veto + coast 10", "mdtc",
-     ["mdtc.confirm_frames=3", "mdtc.class_veto_iou=0.5", "mdtc.coast_frames=10"]),
-    ("MDTC + confirm 3 + veto + coast 20", "mdtc",
-     ["mdtc.confirm_frames=3", "mdtc.class_veto_iou=0.5", "mdtc.coast_frames=20"]),
-    # (c) was chosen on train (--split train --per-class 10), then reported on val.
-    ("(c) MDTC + confirm 3 + veto + coast 5", "mdtc",
+    ("(a) best detection >= theta_d", "best_detection", None, []),
+    ("(b) MDTC, paper", "mdtc", PAPER, []),
+    ("paper + confirm 3", "mdtc", PAPER, ["mdtc.confirm_frames=3"]),
+    ("paper + class veto 0.5", "mdtc", PAPER, ["mdtc.class_veto_iou=0.5"]),
+    ("paper + coast 5", "mdtc", PAPER, ["mdtc.coast_frames=5"]),
+    # (c) was chosen on train with the first detector (--split train --per-class 10).
+    ("(c) paper + confirm 3 + veto + coast 5", "mdtc", PAPER,
      ["mdtc.confirm_frames=3", "mdtc.class_veto_iou=0.5", "mdtc.coast_frames=5"]),
+    ("paper + motion gate", "mdtc", PAPER, GATE),
+    ("paper + class evidence", "mdtc", PAPER, EVIDENCE),
+    ("paper + gate + evidence", "mdtc", PAPER, GATE + EVIDENCE),
+    ("paper + gate + evidence + coast 5", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.coast_frames=5"]),
+    ("paper + gate + evidence (thresh 6)", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.evidence_thresh=6.0"]),
+    ("paper + gate + evidence + veto", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.class_veto_iou=0.5"]),
+    ("(d) default", "mdtc", None, []),
 ]
+
+
+def variant_args(config, sets):
+    args = ["--config", config] if config else []
+    for s in sets:
+        args += ["--set", s]
+    return args
+
 
 KEYS = ["acc", "sa", "iou", "sr", "precision", "recall", "f1"]
 
@@ -67,12 +77,15 @@ def main():
     ap.add_argument("--shared", default=os.environ.get("UAVTRACK_SHARED", str(ROOT.parent / "shared")))
     ap.add_argument("--seed", default="0")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--threads", type=int, default=1, help="ONNX Runtime threads of the detector run")
     ap.add_argument("--split", default="val", choices=["val", "train"])
     ap.add_argument("--per-class", type=int, default=0, help="first N videos per class (0 = all)")
     ap.add_argument("--detector", default=None, help="run this detector instead of simulating")
+    ap.add_argument("--variants", default="", help="comma-separated labels (or their first word) to run")
+    ap.add_argument("--json", type=Path, help="also write every score here")
     a = ap.parse_args()
     val = Path(a.shared) / "data" / "ir-drone" / a.split
-    source = f"detector-{a.detector}" if a.detector else f"seed{a.seed}"
+    source = f"detector-{Path(a.detector).stem}" if a.detector else f"seed{a.seed}"
     out = Path(a.out or ROOT / "out" / f"bench-antiuav-{a.split}-{source}")
     run(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
     dets = out / "dets"
@@ -85,7 +98,8 @@ def main():
     if a.detector:
         if not (dets / "summary.json").exists():
             run([BIN, "detect", "--input", *[val / f"{v}.mp4" for v in videos],
-                 "--detector", a.detector, "--out", dets])
+                 "--detector", a.detector, "--out", dets,
+                 "--set", f"onnx.intra_threads={a.threads}"])
     else:
         run([BIN, "simulate-detections", "--labels", val, "--out", dets, "--seed", a.seed])
     groups = {
@@ -94,12 +108,13 @@ def main():
         "all": subset_gt(val, videos, out / "gt-all"),
     }
     rows, perf = [], []
-    for i, (label, tracker, sets) in enumerate(VARIANTS):
+    wanted = [w for w in a.variants.split(",") if w]
+    for i, (label, tracker, config, sets) in enumerate(VARIANTS):
+        if wanted and label.split()[0] not in wanted and label not in wanted:
+            continue
         pred = out / f"v{i}"
         cmd = [BIN, "track", "--input", *[val / f"{v}.mp4" for v in videos], "--tracker", tracker,
-               "--detector", f"replay:{dets}", "--out", pred]
-        for s in sets:
-            cmd += ["--set", s]
+               "--detector", f"replay:{dets}", "--out", pred, *variant_args(config, sets)]
         peak_kib = None
         if Path("/usr/bin/time").exists():
             # GNU time prints the peak resident set size (KiB) as the last stderr line.
@@ -117,6 +132,8 @@ def main():
             r = json.loads(run([BIN, "eval", "antiuav", "--pred", pred, "--gt", gt, "--json"]).stdout)
             scores[g] = r["overall"]
         rows.append((label, " ".join(sets) or "-", scores))
+    if a.json:
+        a.json.write_text(json.dumps({label: sc for label, _, sc in rows}, indent=1))
     for g in groups:
         n = rows[0][2][g]["sequences"]
         print(f"\n### {g} ({n} videos)\n")

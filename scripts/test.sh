@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The test command of the README and of CI: setup, format and lint checks, then every test.
+# The test command of the README and of CI: setup, format and lint checks, then every test
+# (Rust, then the training code's fast Python tests).
 # Tests on real data read ../shared (or $UAVTRACK_SHARED); under CI=true missing data fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -7,3 +8,9 @@ bash scripts/setup.sh
 cargo fmt --check
 cargo clippy --all-targets --locked -- -D warnings
 cargo test --locked
+# The training code's fast tests (numpy only; the training itself never runs in CI).
+[ -x .venv-pytest/bin/pytest ] || {
+  python3 -m venv .venv-pytest
+  .venv-pytest/bin/pip install --quiet --disable-pip-version-check numpy pytest
+}
+.venv-pytest/bin/python -m pytest -q training/test_evaluate.py

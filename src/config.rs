@@ -120,17 +120,18 @@ pub struct OnnxConfig {
     pub multi_label: bool,
 }
 
-/// The shared data and third-party models: `$UAVTRACK_SHARED`, else `../shared` of the source tree.
+/// The shared data and third-party models: `$UAVTRACK_SHARED`, else `../shared` of the folder
+/// the program runs in (found at run time, so a binary built in one checkout and run from
+/// another, or installed, looks where it runs).
 pub fn shared_dir() -> std::path::PathBuf {
     std::env::var_os("UAVTRACK_SHARED")
         .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"))
+        .unwrap_or_else(|| Path::new("..").join("shared"))
 }
 
 impl OnnxConfig {
-    /// Folders searched for `NAME.onnx`: `models_dir`, the source tree's `models/`, then each
-    /// folder of the shared data's `models/` (`$UAVTRACK_SHARED`, else `../shared` of the
-    /// source tree), where third-party models live.
+    /// Folders searched for `NAME.onnx`: `models_dir`, then each folder of the shared data's
+    /// `models/` ([`shared_dir`]), where third-party models live.
     pub fn model_dirs(&self) -> Vec<std::path::PathBuf> {
         let mut dirs = self.card_dirs();
         if let Ok(entries) = std::fs::read_dir(shared_dir().join("models")) {
@@ -145,15 +146,10 @@ impl OnnxConfig {
         dirs
     }
 
-    /// Folders whose `cards/` hold cards of models kept elsewhere: `models_dir`, then the
-    /// source tree's `models/`.
+    /// Folders whose `cards/` hold cards of models kept elsewhere: `models_dir` (relative to
+    /// the folder the program runs in).
     pub fn card_dirs(&self) -> Vec<std::path::PathBuf> {
-        let mut dirs = vec![std::path::PathBuf::from(&self.models_dir)];
-        let own = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-        if !dirs.contains(&own) {
-            dirs.push(own);
-        }
-        dirs
+        vec![std::path::PathBuf::from(&self.models_dir)]
     }
 }
 

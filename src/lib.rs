@@ -8,6 +8,7 @@ pub mod config;
 pub mod core;
 pub mod detect;
 pub mod eval;
+pub mod motion;
 pub mod pipeline;
 pub mod server;
 pub mod source;

@@ -26,7 +26,6 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
-import onnxruntime as ort
 
 from data import CLASSES, FrameSet, letterbox
 
@@ -223,6 +222,8 @@ def evaluate(sess, frames: FrameSet, w, h, conf, iou, every=1, max_det=100, hist
 
 
 def latency(model, w, h, threads, runs=200):
+    import onnxruntime as ort
+
     so = ort.SessionOptions()
     so.intra_op_num_threads = threads
     so.inter_op_num_threads = 1
@@ -242,6 +243,8 @@ def latency(model, w, h, threads, runs=200):
 
 
 def main():
+    import onnxruntime as ort
+
     ap = argparse.ArgumentParser()
     ap.add_argument("model", type=Path)
     ap.add_argument("--sizes", nargs="+", default=["320x256"])

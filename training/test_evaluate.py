@@ -1,8 +1,11 @@
-"""Worked examples for the AP code (run: .venv/bin/python test_evaluate.py)."""
+"""Worked examples for the evaluation code (numpy only; CI runs them with pytest):
+
+    python3 -m pytest training/test_evaluate.py
+"""
 
 import numpy as np
 
-from evaluate import ap101, match, nms
+from evaluate import ap101, confusion, match, nms
 
 
 def test_perfect():
@@ -30,8 +33,28 @@ def test_match_and_nms():
     assert nms(det, np.array([0.9, 0.8]), 0.5).tolist() == [0]
 
 
-if __name__ == "__main__":
-    for name, f in list(globals().items()):
-        if name.startswith("test_"):
-            f()
-    print("4 passed, 0 failed")
+def _table():
+    return {"drone_box_on": {"drone": 0, "bird": 0, "airplane": 0, "helicopter": 0, "background": 0},
+            "drone_label": {"found_as_drone": 0, "found_as_other": 0, "missed": 0}}
+
+
+def test_confusion_sorts_drone_boxes_by_what_they_cover():
+    # Labels: a drone at (0,0) and a bird at (50,50); classes 0 = drone, 1 = bird.
+    gb = np.array([[0, 0, 10, 10], [50, 50, 60, 60]], float)
+    gc = np.array([0, 1])
+    # A drone box on the drone, a drone box on the bird (IoU ~0.68), one on empty sky, and a
+    # weak drone box below the threshold that is not counted.
+    b = np.array([[0, 0, 10, 10], [51, 51, 61, 61], [100, 100, 110, 110], [0, 0, 10, 10]], float)
+    s = np.array([0.9, 0.8, 0.7, 0.1])
+    c = np.array([0, 0, 0, 0])
+    t = _table()
+    confusion(b, s, c, gb, gc, 0.25, t)
+    assert t["drone_box_on"] == {"drone": 1, "bird": 1, "airplane": 0, "helicopter": 0, "background": 1}
+    assert t["drone_label"] == {"found_as_drone": 1, "found_as_other": 0, "missed": 0}
+    # The drone found only as a bird box, then not at all.
+    t = _table()
+    confusion(b[:1], s[:1], np.array([1]), gb, gc, 0.25, t)
+    assert t["drone_label"]["found_as_other"] == 1
+    t = _table()
+    confusion(np.zeros((0, 4)), np.zeros(0), np.zeros(0, int), gb, gc, 0.25, t)
+    assert t["drone_label"]["missed"] == 1

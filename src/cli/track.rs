@@ -78,9 +78,7 @@ pub fn run(args: &TrackArgs) -> anyhow::Result<ExitCode> {
         .tracker
         .clone()
         .unwrap_or_else(|| config.pipeline.tracker.clone());
-    if !track::TRACKERS.contains(&tracker.as_str()) {
-        return Err(track::TrackerError::Unknown(tracker).into());
-    }
+    track::entry(&tracker)?;
     let sequences = source::discover(&args.input)?;
     let spec = match &args.detector {
         Some(DetectorArg::Spec(spec)) => Some(spec),
@@ -177,13 +175,14 @@ fn track_sequence(
     if tracker.needs_pixels() && !frames.has_pixels() {
         bail!(
             "tracker `{tracker_name}` needs pixels, but {} has no images (a detections-only \
-             MOTChallenge sequence); use a motion-only tracker: sort, bytetrack, ocsort, botsort, \
-             oada",
-            seq.path().display()
+             MOTChallenge sequence); use a motion-only tracker: {}",
+            seq.path().display(),
+            track::motion_only()
         );
     }
     let stage = DetectStage::from_config(detector, config).with_stills(frames.info().stills);
-    let mut pipeline = Pipeline::new(stage, tracker);
+    let motion = track::motion_for(tracker_name, config)?;
+    let mut pipeline = Pipeline::new(stage, motion, tracker);
     let bar = progress_bar(frames.info().frames, &seq.name);
     let mut collected = Collected::None;
     let mut n = 0u64;

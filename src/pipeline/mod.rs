@@ -15,6 +15,7 @@ pub use self::detect::DetectStage;
 pub use self::history::FrameHistory;
 use crate::core::{Frame, FrameMeta, InputSize};
 use crate::detect::{DetectError, Detector, DetectorOutput};
+use crate::motion::MotionCompensator;
 use crate::source::StreamFrame;
 use crate::track::{FrameContext, Tracker, TrackerOutput};
 
@@ -43,47 +44,61 @@ pub enum PipelineError {
     /// A frame without pixels for a tracker that reads them (MDTC's NCC verification).
     #[error(
         "the tracker needs pixels, but this sequence has none (a detections-only MOTChallenge \
-         folder without img1/); use a motion-only tracker (sort, bytetrack, ocsort, botsort, oada)"
+         folder without img1/); use a motion-only tracker ({})",
+        crate::track::motion_only()
     )]
     TrackerNeedsPixels,
 }
 
-/// Detection stage and tracker of one stream. State (frame history, track ids, filters) lives
-/// here, per stream.
+/// Detection stage, camera-motion estimator and tracker of one stream. State (frame history,
+/// the estimator's previous frame, track ids, filters) lives here, per stream.
 pub struct Pipeline {
     detect: DetectStage,
+    motion: Box<dyn MotionCompensator>,
     tracker: Box<dyn Tracker>,
+    /// Index and timestamp of the previous frame: continuity for the estimator and `dt`.
+    previous: Option<(u64, Option<f64>)>,
 }
 
 impl Pipeline {
-    pub fn new(detect: DetectStage, tracker: Box<dyn Tracker>) -> Self {
-        Self { detect, tracker }
+    pub fn new(
+        detect: DetectStage,
+        motion: Box<dyn MotionCompensator>,
+        tracker: Box<dyn Tracker>,
+    ) -> Self {
+        Self {
+            detect,
+            motion,
+            tracker,
+            previous: None,
+        }
     }
 
     pub fn detector(&self) -> &dyn Detector {
         self.detect.detector()
     }
 
-    /// Whether the tracker reads pixels (then frames without them cannot be processed).
+    /// Whether the tracker or the camera-motion estimator reads pixels (then frames without
+    /// them cannot be processed).
     pub fn needs_pixels(&self) -> bool {
-        self.tracker.needs_pixels()
+        self.tracker.needs_pixels() || self.motion.needs_pixels()
     }
 
-    /// Runs one frame through detection and tracking. The tracker is updated even when the
-    /// detector found nothing.
+    /// Runs one frame through detection, camera-motion estimation and tracking. The tracker is
+    /// updated even when the detector found nothing.
     pub fn process(&mut self, frame: &Frame) -> Result<FrameResult, PipelineError> {
         let detected = self.detect.detect(frame)?;
-        Ok(self.track(&FrameContext::from_frame(frame), detected))
+        Ok(self.track(FrameContext::from_frame(frame), detected))
     }
 
     /// [`Pipeline::process`] for a frame without pixels: the detector answers from the frame's
     /// place in the stream (replay); a tracker that needs pixels is an error.
     pub fn process_meta(&mut self, frame: &FrameMeta) -> Result<FrameResult, PipelineError> {
-        if self.tracker.needs_pixels() {
+        if self.needs_pixels() {
             return Err(PipelineError::TrackerNeedsPixels);
         }
         let detected = self.detect.detect_meta(frame)?;
-        Ok(self.track(&FrameContext::from_meta(frame), detected))
+        Ok(self.track(FrameContext::from_meta(frame), detected))
     }
 
     /// Either of the above, for whatever a [`crate::source::Stream`] yields.
@@ -97,9 +112,20 @@ impl Pipeline {
         }
     }
 
-    fn track(&mut self, ctx: &FrameContext<'_>, detected: DetectorOutput) -> FrameResult {
+    fn track(&mut self, mut ctx: FrameContext<'_>, detected: DetectorOutput) -> FrameResult {
+        let previous = self.previous.replace((ctx.index, ctx.timestamp));
+        let continues = previous.is_some_and(|(index, _)| index + 1 == ctx.index);
+        if !continues {
+            // A gap (or the start): the estimator's previous frame is not this one's predecessor.
+            self.motion.reset();
+        }
+        ctx.camera_motion = self.motion.estimate(ctx.frame, &detected.detections);
+        ctx.dt = match (previous, ctx.timestamp) {
+            (Some((_, Some(before))), Some(now)) if continues => Some(now - before),
+            _ => None,
+        };
         let start = Instant::now();
-        let output = self.tracker.update(ctx, &detected.detections);
+        let output = self.tracker.update(&ctx, &detected.detections);
         FrameResult {
             index: ctx.index,
             output,
@@ -110,5 +136,99 @@ impl Pipeline {
             input_size: detected.input_size,
             track_time: start.elapsed(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::{Arc, Mutex};
+
+    use super::*;
+    use crate::core::{Detection, FrameWindow, Pixels};
+    use crate::motion::Affine;
+    use crate::track::{TargetResult, TrackerOutput};
+
+    struct NoBoxes(Vec<String>);
+
+    impl Detector for NoBoxes {
+        fn class_names(&self) -> &[String] {
+            &self.0
+        }
+        fn native_size(&self) -> Option<InputSize> {
+            None
+        }
+        fn detect(
+            &mut self,
+            _: FrameWindow<'_>,
+            _: Option<InputSize>,
+        ) -> Result<DetectorOutput, DetectError> {
+            Ok(DetectorOutput::default())
+        }
+    }
+
+    /// A shift of one pixel per frame; counts resets.
+    struct Panning(Arc<Mutex<u32>>);
+
+    impl MotionCompensator for Panning {
+        fn estimate(&mut self, _: Option<&Frame>, _: &[Detection]) -> Option<Affine> {
+            Some([[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+        }
+        fn reset(&mut self) {
+            *self.0.lock().unwrap() += 1;
+        }
+        fn needs_pixels(&self) -> bool {
+            false
+        }
+    }
+
+    /// Per frame: the context's `dt` and whether it carried camera motion.
+    type Seen = Arc<Mutex<Vec<(Option<f64>, bool)>>>;
+
+    /// Records what each frame's context carried.
+    struct Probe(Seen);
+
+    impl Tracker for Probe {
+        fn update(&mut self, ctx: &FrameContext<'_>, _: &[Detection]) -> TrackerOutput {
+            self.0
+                .lock()
+                .unwrap()
+                .push((ctx.dt, ctx.camera_motion.is_some()));
+            TrackerOutput::Single(TargetResult::absent())
+        }
+        fn needs_pixels(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn the_tracker_gets_dt_and_camera_motion_and_gaps_reset_the_estimator() {
+        let resets = Arc::new(Mutex::new(0));
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let stage = DetectStage::new(Box::new(NoBoxes(vec!["drone".into()])), None, 1.0);
+        let mut p = Pipeline::new(
+            stage,
+            Box::new(Panning(Arc::clone(&resets))),
+            Box::new(Probe(Arc::clone(&seen))),
+        );
+        let frame = |i: u64, t: f64| {
+            Frame::new(i, 2, 2, Pixels::Gray8(vec![0; 4]))
+                .unwrap()
+                .with_timestamp(t)
+        };
+        for (i, t) in [(0, 0.0), (1, 0.04), (2, 0.08), (5, 0.2)] {
+            p.process(&frame(i, t)).unwrap();
+        }
+        let seen = seen.lock().unwrap();
+        let dts: Vec<Option<f64>> = seen
+            .iter()
+            .map(|s| s.0.map(|d| (d * 100.0).round()))
+            .collect();
+        assert_eq!(
+            dts,
+            [None, Some(4.0), Some(4.0), None],
+            "no dt across the gap"
+        );
+        assert!(seen.iter().all(|s| s.1));
+        assert_eq!(*resets.lock().unwrap(), 2, "at the start and after the gap");
     }
 }

@@ -566,7 +566,13 @@ fn build_pipeline(
     let det = detect::build(&parsed, &spec.name, &spec.config)
         .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
     let names = det.class_names().to_vec();
-    let tracker = track::build(&spec.tracker, &spec.config, &names)
+    // As the CLI does: ByteTrack-family buffers follow the source's declared frame rate.
+    let stream = track::StreamInfo {
+        frame_rate: spec.source.as_ref().and_then(|s| s.fps),
+    };
+    let tracker = track::build_for_stream(&spec.tracker, &spec.config, &names, &stream)
+        .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
+    let motion = track::motion_for(&spec.tracker, &spec.config)
         .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
     let limited = LimitedDetector {
         inner: det,
@@ -580,6 +586,7 @@ fn build_pipeline(
     Ok((
         Pipeline::new(
             DetectStage::from_config(Box::new(limited), &spec.config),
+            motion,
             tracker,
         ),
         names,
@@ -691,11 +698,8 @@ pub fn parse_spec(app: &App, body: &Value) -> Result<StreamSpec, ApiError> {
     }
     let config = config.expect("no unknown keys means a config");
     let tracker = config.pipeline.tracker.clone();
-    if !track::TRACKERS.contains(&tracker.as_str()) {
-        return Err(ApiError::bad_request(
-            "bad_tracker",
-            track::TrackerError::Unknown(tracker).to_string(),
-        ));
+    if let Err(e) = track::entry(&tracker) {
+        return Err(ApiError::bad_request("bad_tracker", e.to_string()));
     }
     let detector = string("detector")?
         .filter(|d| !d.is_empty())

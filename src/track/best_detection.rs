@@ -63,6 +63,9 @@ mod tests {
             width: 10,
             height: 10,
             frame: None,
+            timestamp: None,
+            dt: None,
+            camera_motion: None,
         };
         let b = |x| BBox::from_xywh(x, 0.0, 2.0, 2.0);
         let dets = [

@@ -11,9 +11,9 @@ use serde::{Deserialize, Serialize};
 
 use super::byte::{self, ByteParams, ByteTracker};
 use super::cost::Similarity;
-use super::gmc::{self, GmcMethod};
 use super::kalman::BoxModel;
-use super::{TrackerError, unit};
+use super::unit;
+use crate::motion::GmcMethod;
 
 /// `[botsort]` in the config; defaults are the reference's `tools/track.py` arguments.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -65,12 +65,11 @@ impl BotSortConfig {
     }
 }
 
-/// BoT-SORT for one stream of `frame_rate` fps (the config's `frame_rate` when unknown).
-pub fn new(config: &BotSortConfig, frame_rate: Option<f64>) -> Result<ByteTracker, TrackerError> {
-    Ok(ByteTracker::new(
-        config.params(frame_rate),
-        gmc::build(config.gmc_method),
-    ))
+/// BoT-SORT for one stream of `frame_rate` fps (the config's `frame_rate` when unknown). Its
+/// camera-motion compensation (`gmc_method`) runs in the pipeline, which warps the tracks by
+/// the result through [`crate::track::FrameContext::camera_motion`].
+pub fn new(config: &BotSortConfig, frame_rate: Option<f64>) -> ByteTracker {
+    ByteTracker::new(config.params(frame_rate))
 }
 
 #[cfg(test)]
@@ -82,7 +81,7 @@ mod tests {
 
     fn tracker(sets: &[&str]) -> ByteTracker {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        new(&Config::load(None, &sets).unwrap().botsort, None).unwrap()
+        new(&Config::load(None, &sets).unwrap().botsort, None)
     }
 
     #[test]

@@ -21,7 +21,6 @@
 
 use super::assign;
 use super::cost::{self, Matrix, Similarity};
-use super::gmc::MotionCompensator;
 use super::kalman::{BoxFilter, BoxModel};
 use super::lifecycle::{
     EndReason, EndedTrack, IdAllocator, MultiOutput, TrackMeta, TrackState, usable,
@@ -132,7 +131,6 @@ impl STrack {
 /// The BYTE tracker of one stream.
 pub struct ByteTracker {
     params: ByteParams,
-    gmc: Box<dyn MotionCompensator>,
     /// `tracked_stracks`, in the reference's order (ties in assignment depend on it).
     tracked: Vec<STrack>,
     /// `lost_stracks`.
@@ -199,10 +197,9 @@ fn linear_assignment(cost: &Matrix, thresh: f64) -> (Vec<(usize, usize)>, Vec<us
 }
 
 impl ByteTracker {
-    pub fn new(params: ByteParams, gmc: Box<dyn MotionCompensator>) -> Self {
+    pub fn new(params: ByteParams) -> Self {
         Self {
             params,
-            gmc,
             tracked: Vec::new(),
             lost: Vec::new(),
             frame_id: 0,
@@ -272,9 +269,10 @@ impl ByteTracker {
             }
             t.kf.predict();
         }
-        if let Some(warp) = self.gmc.estimate(ctx, detections) {
+        // The pipeline's camera-motion estimate (BoT-SORT's GMC) for this frame.
+        if let Some(warp) = &ctx.camera_motion {
             for &i in pool.iter().chain(&unconfirmed) {
-                all[i].kf.warp(&warp);
+                all[i].kf.warp(warp);
             }
         }
 
@@ -431,7 +429,7 @@ impl Tracker for ByteTracker {
     }
 
     fn needs_pixels(&self) -> bool {
-        self.gmc.needs_pixels()
+        false
     }
 }
 

@@ -5,7 +5,6 @@ use serde::{Deserialize, Serialize};
 
 use super::byte::{self, ByteParams, ByteTracker};
 use super::cost::Similarity;
-use super::gmc::NoMotion;
 use super::kalman::BoxModel;
 
 /// `[bytetrack]` in the config; defaults are the reference's (`track_thresh` 0.5, new tracks at
@@ -55,7 +54,7 @@ impl ByteTrackConfig {
 
 /// ByteTrack for one stream of `frame_rate` fps (the config's `frame_rate` when unknown).
 pub fn new(config: &ByteTrackConfig, frame_rate: Option<f64>) -> ByteTracker {
-    ByteTracker::new(config.params(frame_rate), Box::new(NoMotion))
+    ByteTracker::new(config.params(frame_rate))
 }
 
 #[cfg(test)]

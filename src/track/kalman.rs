@@ -272,18 +272,34 @@ impl BoxFilter {
         }
     }
 
-    /// Applies a 2x3 affine camera-motion warp `[R | t]` to the state, as BoT-SORT's
-    /// `multi_gmc`: every (x, y)-like pair is rotated/scaled by R, the centre also translated.
+    /// Applies a 2x3 affine camera-motion warp `[R | t]` to the state, in this model's
+    /// coordinates: the centre moves by `R c + t` and its velocity by `R`, and
+    /// - xywh (BoT-SORT's `multi_gmc`): (w, h) and their velocities are rotated/scaled by R
+    ///   like the centre, as the reference does;
+    /// - xyah: the aspect ratio and its velocity are unchanged, the height and its velocity
+    ///   scale by the warp's scale `sqrt(|det R|)` (a ratio and a length are not points).
     pub fn warp(&mut self, m: &[[f64; 3]; 2]) {
         let r = nalgebra::Matrix2::new(m[0][0], m[0][1], m[1][0], m[1][1]);
-        let mut r8 = SMatrix::<f64, 8, 8>::zeros();
-        for k in 0..4 {
-            r8.fixed_view_mut::<2, 2>(2 * k, 2 * k).copy_from(&r);
+        let mut j = SMatrix::<f64, 8, 8>::zeros();
+        match self.model {
+            BoxModel::Xywh => {
+                for k in 0..4 {
+                    j.fixed_view_mut::<2, 2>(2 * k, 2 * k).copy_from(&r);
+                }
+            }
+            BoxModel::Xyah => {
+                let scale = r.determinant().abs().sqrt();
+                for base in [0, 4] {
+                    j.fixed_view_mut::<2, 2>(base, base).copy_from(&r);
+                    j[(base + 2, base + 2)] = 1.0;
+                    j[(base + 3, base + 3)] = scale;
+                }
+            }
         }
-        self.mean = r8 * self.mean;
+        self.mean = j * self.mean;
         self.mean[0] += m[0][2];
         self.mean[1] += m[1][2];
-        self.cov = r8 * self.cov * r8.transpose();
+        self.cov = j * self.cov * j.transpose();
     }
 
     /// The state's box (ByteTrack's `tlwh`); may be degenerate, which every IoU treats as 0.
@@ -446,5 +462,22 @@ mod tests {
         kf.warp(&[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0]]);
         assert_eq!(kf.bbox(), BBox::from_cxcywh(50.0, 74.0, 40.0, 80.0));
         assert!((kf.cov[(0, 0)] - 16.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn xyah_warp_keeps_the_aspect_and_scales_the_height() {
+        let b = BBox::from_xywh(10.0, 20.0, 20.0, 40.0);
+        let mut kf = BoxFilter::new(BoxModel::Xyah, &b);
+        // Twice the size, rotated by 90 degrees about the origin, then shifted.
+        kf.warp(&[[0.0, -2.0, 100.0], [2.0, 0.0, 0.0]]);
+        let m = kf.mean.as_slice();
+        assert!((m[0] - (100.0 - 2.0 * 40.0)).abs() < 1e-9 && (m[1] - 2.0 * 20.0).abs() < 1e-9);
+        assert!((m[2] - 0.5).abs() < 1e-12, "aspect unchanged: {}", m[2]);
+        assert!((m[3] - 80.0).abs() < 1e-9, "height doubled: {}", m[3]);
+        // A pure translation leaves the covariance alone.
+        let mut kf = BoxFilter::new(BoxModel::Xyah, &b);
+        let before = kf.cov;
+        kf.warp(&[[1.0, 0.0, 3.0], [0.0, 1.0, 4.0]]);
+        assert_eq!(kf.cov, before);
     }
 }

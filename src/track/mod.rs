@@ -9,7 +9,6 @@ pub mod botsort;
 pub mod byte;
 pub mod bytetrack;
 pub mod cost;
-pub mod gmc;
 pub mod kalman;
 pub mod lifecycle;
 pub mod mdtc;
@@ -24,9 +23,10 @@ use thiserror::Error;
 
 use crate::config::Config;
 use crate::core::{BBox, ClassId, Detection, Frame, FrameMeta};
+use crate::motion::{Affine, GmcMethod, MotionCompensator};
 
 /// What a tracker sees of the frame besides the detections.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct FrameContext<'a> {
     /// 0-based frame index in the stream.
     pub index: u64,
@@ -34,6 +34,13 @@ pub struct FrameContext<'a> {
     pub height: u32,
     /// The pixels, when the source has them (MOT detections-only sequences have none).
     pub frame: Option<&'a Frame>,
+    /// Seconds since the start of the stream, when the source knows it.
+    pub timestamp: Option<f64>,
+    /// Seconds since the stream's previous frame, when both timestamps are known.
+    pub dt: Option<f64>,
+    /// The camera's motion from the previous frame to this one, as the stream's
+    /// [`crate::motion::MotionCompensator`] estimated it; `None` = none known (identity).
+    pub camera_motion: Option<Affine>,
 }
 
 impl<'a> FrameContext<'a> {
@@ -43,6 +50,8 @@ impl<'a> FrameContext<'a> {
             width: frame.width(),
             height: frame.height(),
             frame: Some(frame),
+            timestamp: frame.timestamp,
+            ..Self::default()
         }
     }
 
@@ -52,7 +61,8 @@ impl<'a> FrameContext<'a> {
             index: meta.index,
             width: meta.width,
             height: meta.height,
-            frame: None,
+            timestamp: meta.timestamp,
+            ..Self::default()
         }
     }
 }
@@ -117,7 +127,7 @@ pub trait Tracker: Send {
 
 #[derive(Debug, Error)]
 pub enum TrackerError {
-    #[error("unknown tracker `{0}` (known: {known})", known = TRACKERS.join(", "))]
+    #[error("unknown tracker `{0}` (known: {known})", known = names().join(", "))]
     Unknown(String),
     #[error("tracker config: {0}")]
     Config(String),
@@ -133,23 +143,117 @@ pub(crate) fn unit(key: &'static str, v: f64) -> Result<(), (&'static str, Strin
     }
 }
 
-/// Names accepted by [`build`].
-pub const TRACKERS: &[&str] = &[
-    "mdtc",
-    "best_detection",
-    "sort",
-    "bytetrack",
-    "ocsort",
-    "botsort",
-    "oada",
-];
-
 /// What the source declares about a stream that a tracker may use.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StreamInfo {
     /// Frames per second (MOTChallenge `seqinfo.ini` `frameRate`, a video's rate); `None` when
     /// unknown, then trackers use their configured `frame_rate`.
     pub frame_rate: Option<f64>,
+}
+
+type BuildFn = fn(&Config, &[String], &StreamInfo) -> Result<Box<dyn Tracker>, TrackerError>;
+
+/// One tracker the CLI and the server can build by name.
+pub struct TrackerEntry {
+    pub name: &'static str,
+    /// Single-target (one answer per frame: a box or absent) or multi-object (tracks with ids).
+    pub single_target: bool,
+    /// Whether it reads pixels with its default config (then detections-only sequences cannot
+    /// feed it).
+    pub needs_pixels: bool,
+    build: BuildFn,
+    /// The camera-motion compensation the pipeline runs for it (its config's `gmc_method`).
+    motion: fn(&Config) -> GmcMethod,
+}
+
+fn no_motion(_: &Config) -> GmcMethod {
+    GmcMethod::None
+}
+
+/// Every tracker, by name: the one table behind `--tracker`, the server's `tracker` key, their
+/// error messages and the docs.
+pub const REGISTRY: &[TrackerEntry] = &[
+    TrackerEntry {
+        name: "mdtc",
+        single_target: true,
+        needs_pixels: true,
+        build: |c, names, _| Ok(Box::new(mdtc::Mdtc::new(c.mdtc.clone(), names)?)),
+        motion: no_motion,
+    },
+    TrackerEntry {
+        name: "best_detection",
+        single_target: true,
+        needs_pixels: false,
+        build: |c, names, _| {
+            Ok(Box::new(best_detection::BestDetection::new(
+                &c.mdtc, names,
+            )?))
+        },
+        motion: no_motion,
+    },
+    TrackerEntry {
+        name: "sort",
+        single_target: false,
+        needs_pixels: false,
+        build: |c, _, _| Ok(Box::new(sort::Sort::new(c.sort.clone()))),
+        motion: no_motion,
+    },
+    TrackerEntry {
+        name: "bytetrack",
+        single_target: false,
+        needs_pixels: false,
+        build: |c, _, s| Ok(Box::new(bytetrack::new(&c.bytetrack, s.frame_rate))),
+        motion: no_motion,
+    },
+    TrackerEntry {
+        name: "ocsort",
+        single_target: false,
+        needs_pixels: false,
+        build: |c, _, _| Ok(Box::new(ocsort::OcSort::new(c.ocsort.clone()))),
+        motion: no_motion,
+    },
+    TrackerEntry {
+        name: "botsort",
+        single_target: false,
+        needs_pixels: false,
+        build: |c, _, s| Ok(Box::new(botsort::new(&c.botsort, s.frame_rate))),
+        motion: |c| c.botsort.gmc_method,
+    },
+    TrackerEntry {
+        name: "oada",
+        single_target: false,
+        needs_pixels: false,
+        build: |c, _, s| Ok(Box::new(oada::new(&c.oada, s.frame_rate))),
+        motion: no_motion,
+    },
+];
+
+/// The registry entry of `name`, or the error that lists the known ones.
+pub fn entry(name: &str) -> Result<&'static TrackerEntry, TrackerError> {
+    REGISTRY
+        .iter()
+        .find(|e| e.name == name)
+        .ok_or_else(|| TrackerError::Unknown(name.to_string()))
+}
+
+/// The camera-motion compensator the pipeline runs for the tracker `name` (per its config).
+pub fn motion_for(name: &str, config: &Config) -> Result<Box<dyn MotionCompensator>, TrackerError> {
+    Ok(crate::motion::build((entry(name)?.motion)(config)))
+}
+
+/// Every tracker name, in registry order.
+pub fn names() -> Vec<&'static str> {
+    REGISTRY.iter().map(|e| e.name).collect()
+}
+
+/// The multi-object trackers that run without pixels, for "use one of these" messages.
+pub fn motion_only() -> String {
+    REGISTRY
+        .iter()
+        .filter(|e| !e.needs_pixels && !e.single_target)
+        .map(|e| e.name)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Builds the tracker `name` for one stream of unknown frame rate; see [`build_for_stream`].
@@ -170,20 +274,33 @@ pub fn build_for_stream(
     class_names: &[String],
     stream: &StreamInfo,
 ) -> Result<Box<dyn Tracker>, TrackerError> {
-    match name {
-        "mdtc" => Ok(Box::new(mdtc::Mdtc::new(config.mdtc.clone(), class_names)?)),
-        "best_detection" => Ok(Box::new(best_detection::BestDetection::new(
-            &config.mdtc,
-            class_names,
-        )?)),
-        "sort" => Ok(Box::new(sort::Sort::new(config.sort.clone()))),
-        "bytetrack" => Ok(Box::new(bytetrack::new(
-            &config.bytetrack,
-            stream.frame_rate,
-        ))),
-        "ocsort" => Ok(Box::new(ocsort::OcSort::new(config.ocsort.clone()))),
-        "botsort" => Ok(Box::new(botsort::new(&config.botsort, stream.frame_rate)?)),
-        "oada" => Ok(Box::new(oada::new(&config.oada, stream.frame_rate))),
-        other => Err(TrackerError::Unknown(other.to_string())),
+    (entry(name)?.build)(config, class_names, stream)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_registry_builds_every_tracker_it_names() {
+        let config = Config::defaults();
+        let classes = ["drone".to_string(), "bird".to_string()];
+        let mut seen = Vec::new();
+        for e in REGISTRY {
+            assert!(!seen.contains(&e.name), "{} twice", e.name);
+            seen.push(e.name);
+            let t = build(e.name, &config, &classes).unwrap();
+            // The table says what the default-configured tracker does.
+            assert_eq!(t.needs_pixels(), e.needs_pixels, "{}", e.name);
+        }
+        let err = build("deepsort2", &config, &classes)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("deepsort2") && err.contains("mdtc, best_detection, sort"),
+            "{err}"
+        );
+        assert_eq!(motion_only(), "sort, bytetrack, ocsort, botsort, oada");
     }
 }

@@ -11,7 +11,6 @@ use serde::{Deserialize, Serialize};
 
 use super::byte::{self, ByteParams, ByteTracker};
 use super::cost::Similarity;
-use super::gmc::NoMotion;
 use super::kalman::BoxModel;
 
 /// `[oada]` in the config.
@@ -62,7 +61,7 @@ impl OadaConfig {
 
 /// OADA for one stream of `frame_rate` fps (the config's `frame_rate` when unknown).
 pub fn new(config: &OadaConfig, frame_rate: Option<f64>) -> ByteTracker {
-    ByteTracker::new(config.params(frame_rate), Box::new(NoMotion))
+    ByteTracker::new(config.params(frame_rate))
 }
 
 #[cfg(test)]

@@ -244,6 +244,9 @@ pub(crate) mod tests {
         width: 640,
         height: 480,
         frame: None,
+        timestamp: None,
+        dt: None,
+        camera_motion: None,
     };
 
     pub(crate) fn det(x: f64, y: f64, score: f32) -> Detection {
@@ -282,6 +285,9 @@ pub(crate) mod tests {
             width: 320,
             height: 256,
             frame: None,
+            timestamp: None,
+            dt: None,
+            camera_motion: None,
         };
         let dets = [det(0.0, 0.0, 0.9), det(100.0, 0.0, 0.2)];
         let count = |s: &mut Sort| match s.update(&ctx, &dets) {
@@ -402,6 +408,9 @@ pub(crate) mod tests {
             width: 64,
             height: 64,
             frame: None,
+            timestamp: None,
+            dt: None,
+            camera_motion: None,
         };
         let bad = [
             Detection::new(BBox::from_xywh(f64::NAN, 0.0, 5.0, 5.0), 0.9, 0),
@@ -409,7 +418,8 @@ pub(crate) mod tests {
             Detection::new(BBox::from_xywh(0.0, 0.0, 5.0, 5.0), f32::NAN, 0),
             det(10.0, 10.0, 0.9),
         ];
-        for name in ["sort", "bytetrack", "ocsort", "botsort", "oada"] {
+        for entry in crate::track::REGISTRY.iter().filter(|e| !e.single_target) {
+            let name = entry.name;
             let mut t = crate::track::build(name, &config, &["x".into()]).unwrap();
             for _ in 0..3 {
                 let TrackerOutput::Multi(out) = t.update(&ctx, &bad) else {
