@@ -225,7 +225,13 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
         "500": {$ref: "#/components/responses/Error"}
-        "503": {$ref: "#/components/responses/Error"}
+        "503":
+          description: >-
+            The server is not ready, or the stream has failed (`stream_failed`: its pipeline
+            failed and could not be rebuilt; delete the stream and create it again).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
   /v1/streams/{id}/frame.jpg:
     parameters:
       - {$ref: "#/components/parameters/StreamId"}

@@ -449,11 +449,24 @@ mod tests {
     }
 
     #[test]
-    fn bundled_variant_files_load() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/mdtc-robust.toml");
-        let c = Config::load(Some(&path), &[]).unwrap();
-        assert_eq!((c.mdtc.confirm_frames, c.mdtc.coast_frames), (3, 5));
-        assert_eq!(c.mdtc.det_thresh, 0.25);
+    fn the_paper_file_turns_every_improvement_off() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/mdtc-paper.toml");
+        let c = Config::load(Some(&path), &[]).unwrap().mdtc;
+        assert_eq!(
+            (c.confirm_frames, c.coast_frames, c.max_predict_frames),
+            (1, 0, 0)
+        );
+        assert_eq!((c.motion_gate, c.class_veto_iou), (0.0, 0.0));
+        assert!(!c.class_evidence);
+        let d = Config::defaults().mdtc;
+        assert!(
+            d.class_evidence && d.motion_gate > 0.0,
+            "the default is not the paper's"
+        );
+        assert_eq!(
+            (c.det_thresh, c.sigma_m, c.sigma_l),
+            (d.det_thresh, d.sigma_m, d.sigma_l)
+        );
     }
 
     #[test]

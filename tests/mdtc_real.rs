@@ -1,6 +1,7 @@
 //! MDTC on real thermal videos of `../shared/data/ir-drone/val`, with detections simulated from
-//! the labels (jitter, misses, low scores, class confusion, decoys): it must beat the
-//! detector-only baseline ("best box per frame >= theta_d") on the Anti-UAV ACC.
+//! the labels (jitter, misses, low scores, class confusion, decoys): the default must beat the
+//! detector-only baseline ("best box per frame >= theta_d") on the Anti-UAV ACC, and
+//! `config/mdtc-paper.toml` must still give the paper run's figures.
 
 mod common;
 
@@ -29,9 +30,12 @@ fn uavtrack(args: &[&str]) -> String {
     String::from_utf8(out.stdout).expect("utf-8 output")
 }
 
-fn acc(tracker: &str, val: &Path, dets: &Path, gt: &Path, tmp: &Path) -> f64 {
-    let out = tmp.join(tracker);
+fn acc(tracker: &str, config: Option<&str>, val: &Path, dets: &Path, gt: &Path, tmp: &Path) -> f64 {
+    let out = tmp.join(format!("{tracker}-{}", config.is_some()));
     let mut args = vec!["track", "--tracker", tracker];
+    if let Some(c) = config {
+        args.extend(["--config", c]);
+    }
     let inputs: Vec<String> = VIDEOS
         .iter()
         .map(|v| val.join(format!("{v}.mp4")).display().to_string())
@@ -60,17 +64,14 @@ fn acc(tracker: &str, val: &Path, dets: &Path, gt: &Path, tmp: &Path) -> f64 {
     report["overall"]["acc"].as_f64().expect("acc is a number")
 }
 
-#[test]
-fn mdtc_beats_best_box_per_frame_on_real_videos() {
-    let Some(shared) = common::shared_dir() else {
-        return;
-    };
+/// Simulated detections and the labels of [`VIDEOS`] in `tmp`; `None` when the data is missing.
+fn setup(tmp: &Path) -> Option<(std::path::PathBuf, std::path::PathBuf, std::path::PathBuf)> {
+    let shared = common::shared_dir()?;
     if !common::have_ffmpeg() {
-        return;
+        return None;
     }
     let val = shared.join("data/ir-drone/val");
-    let tmp = tempfile::tempdir().unwrap();
-    let (dets, gt) = (tmp.path().join("dets"), tmp.path().join("gt"));
+    let (dets, gt) = (tmp.join("dets"), tmp.join("gt"));
     uavtrack(&[
         "simulate-detections",
         "--labels",
@@ -82,11 +83,39 @@ fn mdtc_beats_best_box_per_frame_on_real_videos() {
     for v in VIDEOS {
         std::fs::copy(val.join(format!("{v}.json")), gt.join(format!("{v}.json"))).unwrap();
     }
-    let best = acc("best_detection", &val, &dets, &gt, tmp.path());
-    let mdtc = acc("mdtc", &val, &dets, &gt, tmp.path());
+    Some((val, dets, gt))
+}
+
+#[test]
+fn mdtc_beats_best_box_per_frame_on_real_videos() {
+    let tmp = tempfile::tempdir().unwrap();
+    let Some((val, dets, gt)) = setup(tmp.path()) else {
+        return;
+    };
+    let best = acc("best_detection", None, &val, &dets, &gt, tmp.path());
+    let mdtc = acc("mdtc", None, &val, &dets, &gt, tmp.path());
     eprintln!("ACC best_detection {best:.4}, mdtc {mdtc:.4}");
     assert!(
         mdtc > best,
         "MDTC ACC {mdtc} should beat best-box-per-frame {best}"
+    );
+}
+
+/// ACC of the paper's MDTC on these videos and detections, as measured when the paper's
+/// behaviour was the default (commit 1bb7376; the same run gives val ACC 0.755 with the first
+/// uavdet_ir, benchmarks/README.md): the paper config must keep giving it.
+const PAPER_ACC: f64 = 0.608_021_246_077_170_9;
+
+#[test]
+fn the_paper_config_reproduces_the_paper_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let Some((val, dets, gt)) = setup(tmp.path()) else {
+        return;
+    };
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/config/mdtc-paper.toml");
+    let got = acc("mdtc", Some(paper), &val, &dets, &gt, tmp.path());
+    assert!(
+        (got - PAPER_ACC).abs() < 1e-12,
+        "paper MDTC ACC {got}, the paper run gave {PAPER_ACC}"
     );
 }

@@ -30,13 +30,15 @@ def main():
     ap.add_argument("ckpt", type=Path)
     ap.add_argument("out", type=Path)
     ap.add_argument("--opset", type=int, default=17)
+    ap.add_argument("--box-bias", type=float, nargs=2, default=(0.0, 0.0), metavar=("BW", "BH"),
+                    help="px added to box width/height (fit_box_bias.py)")
     a = ap.parse_args()
     torch.set_num_threads(1)
 
     net = UAVDet(len(CLASSES))
     ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
     net.load_state_dict(ck["ema"] if "ema" in ck else ck["model"])
-    model = Export(net).eval()
+    model = Export(net, box_bias=a.box_bias).eval()
     x = torch.zeros(1, 3, 256, 320)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(
@@ -47,7 +49,8 @@ def main():
     m = onnx.load(str(a.out))
     names = {i: c for i, c in enumerate(CLASSES)}
     for k, v in {"names": str(names), "stride": str(MAX_STRIDE), "imgsz": "[256, 320]",
-                 "task": "detect", "history": str(HISTORY), "description": "uavdet_ir: thermal drone/bird/airplane/helicopter detector",
+                 "task": "detect", "history": str(HISTORY),
+                 "box_bias": f"{a.box_bias[0]:.3f},{a.box_bias[1]:.3f}", "description": "uavdet_ir: thermal drone/bird/airplane/helicopter detector",
                  "license": "MIT OR Apache-2.0"}.items():
         p = m.metadata_props.add()
         p.key, p.value = k, v

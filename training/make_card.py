@@ -1,20 +1,26 @@
-"""Write the model card `models/NAME.toml` from a training run and an evaluation.
+"""Write the model card `models/NAME.toml` from the training checkpoint and `uavtrack`'s own
+evaluation of the exported model (see benchmarks/detector_v2.sh for the commands).
 
-    .venv/bin/python make_card.py --onnx ../models/uavdet_ir.onnx --run runs/r1 --eval runs/r1/eval.json \
-        --command ".venv/bin/python train.py --minutes 25 --out runs/r1"
+    .venv/bin/python make_card.py --onnx ../models/uavdet_ir.onnx --ckpt checkpoints/uavdet_ir_v2.pt \
+        --eval 320x256=EVAL.json [--eval 640x512=...] --stills STILLS.json --negatives NEG.json \
+        --latency 320x256=summary.json [...] --box-bias bias.json --curve runs/uavdet_ir_v2/curve.json
 
-The schema is the one the Rust side reads (src/detect/onnx/card.rs): top-level classes, layout,
-input, licence, provenance, and free-form [metrics], [training], [latency] tables.
+`--eval`, `--stills` and `--negatives` are `uavtrack eval detect --json` outputs (every labelled
+val frame: with the frame history, as stills, and on the videos without a drone only);
+`--latency` are `uavtrack detect` summary.json files (one thread). The schema is the one the
+Rust side reads (src/detect/onnx/card.rs): top-level classes, layout, input, licence,
+provenance, and free-form [metrics], [training], [latency] tables.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
-from data import CLASSES
+import torch
+
+from data import CLASSES, HISTORY
 from model import MAX_STRIDE, UAVDet, n_params
 from model_flops import macs
 
@@ -23,30 +29,49 @@ def q(s):
     return json.dumps(s)
 
 
+def pairs(items):
+    out = {}
+    for item in items:
+        k, v = item.split("=", 1)
+        out[k] = Path(v)
+    return out
+
+
+def metric_lines(report):
+    lines = [f"frames = {report['frames']}"]
+    for name, m in report["classes"].items():
+        vals = ", ".join(f"{k} = {round(v, 4) if isinstance(v, float) else v}" for k, v in m.items() if v is not None)
+        lines.append(f"{name} = {{ {vals} }}")
+    return lines
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--onnx", type=Path, required=True)
-    ap.add_argument("--run", type=Path, required=True)
-    ap.add_argument("--eval", type=Path, required=True)
-    ap.add_argument("--command", required=True)
+    ap.add_argument("--ckpt", type=Path, required=True)
+    ap.add_argument("--eval", nargs="+", required=True, help="SIZE=eval.json")
+    ap.add_argument("--stills", type=Path, required=True)
+    ap.add_argument("--negatives", type=Path, required=True)
+    ap.add_argument("--latency", nargs="+", default=[], help="SIZE=summary.json")
+    ap.add_argument("--box-bias", type=Path, required=True)
+    ap.add_argument("--curve", type=Path)
     ap.add_argument("--conf", type=float, default=0.25)
     ap.add_argument("--notes", default="")
-    ap.add_argument("--commit", help="commit holding the training code (default: the run's HEAD)")
     a = ap.parse_args()
 
-    info = json.loads((a.run / "info.json").read_text())
-    if a.commit:
-        info["commit"] = a.commit
-    ev = json.loads(a.eval.read_text())
-    sizes = list(ev["sizes"])
+    state = torch.load(a.ckpt, map_location="cpu", weights_only=False)["state"]
+    first = state["sittings"][0]
+    bias = json.loads(a.box_bias.read_text())
+    evals = {s: json.loads(p.read_text()) for s, p in pairs(a.eval).items()}
+    stills = json.loads(a.stills.read_text())
+    neg = json.loads(a.negatives.read_text())
     size_mb = a.onnx.stat().st_size / 1e6
     name = a.onnx.stem
-    L = []
-    L.append(f"# Model card for {name}.onnx (written by training/make_card.py; see training/README.md)")
+    L = [f"# Model card for {name}.onnx (written by training/make_card.py; see training/README.md)"]
     L.append(f"name = {q(name)}")
     L.append("description = " + q(
-        "uavdet_ir: small anchor-free thermal-IR detector (drone, bird, airplane, helicopter); "
-        "space-to-depth stem, FPN, one stride-4 head, "
+        "uavdet_ir v2: small anchor-free thermal-IR detector (drone, bird, airplane, helicopter) that "
+        "sees the frame and the two before it; space-to-depth stem, FPN, one stride-4 head, "
         f"{n_params(UAVDet(len(CLASSES))) / 1e6:.2f} M parameters, {size_mb:.1f} MB"))
     L.append(f"classes = [{', '.join(q(c) for c in CLASSES)}]")
     L.append('layout = "ultralytics"  # output0 [1, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores')
@@ -56,13 +81,13 @@ def main():
     L.append("provenance = " + q(
         "Trained from scratch by training/train.py (our own code, no third-party weights) on the train "
         "split of ../shared/data/ir-drone (Svanstrom, Alonso-Fernandez, Englund, 'A dataset for "
-        "multi-sensor drone detection', Data in Brief 2021, CC0 1.0; IR videos 320x256), "
-        f"{info['train_frames']} frames (one labelled frame in {info['args']['step']} from each of the 217 train videos); "
-        "validated on the val split only (splits.json)."))
+        "multi-sensor drone detection', Data in Brief 2021, CC0 1.0; IR videos 320x256): every labelled "
+        "frame of the 217 train videos, half the crops from drone videos and half from bird/airplane/"
+        "helicopter videos; validated on the val split only (splits.json)."))
     L.append("")
     L.append("[input]")
     L.append('name = "images"')
-    L.append('colour = "rgb"  # grey frames replicated to the 3 channels (the net averages them)')
+    L.append('colour = "rgb"  # grey frames: with history the channels are [t, t-1, t-2]')
     L.append('scale = "unit"  # value / 255')
     L.append('resize = "letterbox"')
     L.append('anchor = "centre"')
@@ -70,60 +95,53 @@ def main():
     L.append('native_size = "320x256"  # no padding at the native size')
     L.append("dynamic = true")
     L.append(f"stride = {MAX_STRIDE}  # H and W must be multiples of 32")
-    L.append(f"sizes = [{', '.join(q(s) for s in sizes)}]  # measured below")
+    L.append(f"sizes = [{', '.join(q(s) for s in evals)}]  # measured below")
+    L.append(f"history = {HISTORY}  # a still image (no earlier frame) is [t, t, t]; training saw that case 15% of the time")
     L.append("")
     L.append("[training]")
-    L.append(f"command = {q('cd training && ' + a.command)}")
-    L.append(f"wall_time_min = {info.get('wall_s', 0) / 60:.1f}")
-    L.append(f"steps = {info.get('steps', 0)}")
-    L.append(f"images_seen = {info.get('images', 0)}")
-    L.append(f"threads = {info['args']['threads']}  # one CPU thread, no GPU")
-    L.append(f"batch = {info['args']['batch']}")
-    L.append(f"crop = {q(info['args']['crop'])}")
-    L.append(f"train_frames = {info['train_frames']}")
-    L.append(f"commit = {q(info.get('commit', ''))}  # the code commit the run started from")
-    prev = info.get("init_run")
-    if prev:
-        L.append(f"init = {q(info['args']['init'])}  # fine-tuned from this earlier run (below)")
-        p = prev["args"]
-        init_cmd = f"cd training && OMP_NUM_THREADS=1 .venv/bin/python train.py --minutes {p['minutes']} --out {p['out']}"
-        L.append(f"init_command = {q(init_cmd)}")
-        L.append(f"init_wall_time_min = {prev['wall_s'] / 60:.1f}")
-        L.append(f"init_steps = {prev['steps']}")
-        L.append(f"total_wall_time_min = {(prev['wall_s'] + info.get('wall_s', 0)) / 60:.1f}  # both runs")
+    L.append(f"command = {q('cd training && ' + 'OMP_NUM_THREADS=1 .venv/bin/python train.py --steps ' + first['args']['steps'] + ' --ckpt checkpoints/uavdet_ir_v2.pt')}")
+    L.append(f"checkpoint = {q('training/checkpoints/uavdet_ir_v2.pt')}  # resumable: weights, EMA, optimiser, step, data-order RNG")
+    L.append(f"steps = {state['step']}")
+    L.append(f"images_seen = {state['images']}")
+    L.append(f"wall_time_min = {state['wall_s'] / 60:.1f}")
+    L.append(f"sittings = {len(state['sittings'])}  # resumed from the checkpoint this many times minus one")
+    L.append("threads = 1  # one CPU thread, no GPU")
+    L.append(f"batch = {first['args']['batch']}")
+    L.append(f"crop = {q(first['args']['crop'])}")
+    L.append(f"p_still = {first['args']['p_still']}")
+    L.append(f"p_aligned = {first['args']['p_aligned']}")
+    L.append(f"commit = {q(first['commit'])}  # the code commit the run started from")
+    L.append(f"box_bias = [{bias['box_bias'][0]}, {bias['box_bias'][1]}]  # px added to w, h in the export (fit_box_bias.py on train)")
     L.append("")
-    first = ev["sizes"][sizes[0]]
     L.append("[metrics]")
-    L.append('split = "val"  # the 54 val videos; frames below = how many were evaluated')
-    L.append(f"score_threshold = {a.conf}  # precision / recall / F1 at IoU 0.5 for scores >= this")
-    L.append(f"nms_iou = {first.get('nms_iou', 0.5)}")
+    L.append('split = "val"  # the 54 val videos, every labelled frame (uavtrack eval detect)')
+    L.append(f"score_threshold = {a.conf}  # precision / recall / F1 / mean IoU at IoU 0.5 for scores >= this")
     L.append('ap = "COCO-style 101-point interpolated; AP50-95 = mean over IoU 0.50:0.05:0.95"')
     L.append(f"file_size_bytes = {a.onnx.stat().st_size}")
+    per100 = 100 * neg["classes"]["drone"]["false_positives"] / neg["frames"]
+    L.append(f"false_drones_per_100_frames_without_drone = {per100:.3f}  # bird/airplane/helicopter val videos, {neg['frames']} frames")
     if a.notes:
         L.append(f"notes = {q(a.notes)}")
-    for s in sizes:
-        r = ev["sizes"][s]
-        if "classes" not in r:
-            continue
+    for s, r in evals.items():
         L.append("")
         L.append(f'[metrics."{s}"]')
-        L.append(f"frames = {r['frames']}")
-        L.append(f"map50 = {r['map50']}")
-        L.append(f"map50_95 = {r['map50_95']}")
-        for c, m in r["classes"].items():
-            L.append(f"{c} = {{ " + ", ".join(f"{k} = {v}" for k, v in m.items()) + " }")
+        L += metric_lines(r)
+    L.append("")
+    L.append('[metrics."320x256-stills"]  # every frame alone: the history filled with the frame itself')
+    L += metric_lines(stills)
+    if a.curve and a.curve.exists():
+        L.append("")
+        L.append("[metrics.curve]  # val drone AP50 of the EMA snapshots (Python evaluator, one labelled frame in 10)")
+        rows = json.loads(a.curve.read_text())
+        L.append(f"images_seen = [{', '.join(str(r['images']) for r in rows)}]")
+        L.append(f"drone_ap50 = [{', '.join(str(r['drone_ap50']) for r in rows)}]")
     L.append("")
     L.append("[latency]")
-    lat = [ev["sizes"][s]["latency"] for s in sizes if "latency" in ev["sizes"][s]]
-    if lat:
-        L.append(f'what = "ONNX Runtime {ev.get("ort_version", "")} CPU, {lat[0]["threads"]} intra-op threads, '
-                 f'model run only (no decode), {lat[0]["runs"]} runs after warm-up"')
-        L.append(f"machine = {q(ev.get('machine', '2-core VM, shared with other builds'))}")
-    for s in sizes:
-        if "latency" in ev["sizes"][s]:
-            r = ev["sizes"][s]["latency"]
-            L.append(f'"{s}" = {{ median_ms = {r["median_ms"]}, p95_ms = {r["p95_ms"]}, min_ms = {r["min_ms"]}, '
-                     f'loadavg_1m = {r["loadavg_1m"]} }}')
+    L.append('what = "uavtrack detect: the whole detector call (history stack, resize, ONNX Runtime 1.32 CPU on 1 thread, decoding, NMS), per frame of val/IR_DRONE_022"')
+    for s, p in pairs(a.latency).items():
+        summ = next(iter(json.loads(p.read_text()).values()))
+        L.append(f'"{s}" = {{ median_ms = {summ["detector_ms_median"]:.2f}, p95_ms = {summ["detector_ms_p95"]:.2f}, '
+                 f'mean_ms = {summ["detector_ms_mean"]:.2f} }}')
     out = a.onnx.with_suffix(".toml")
     out.write_text("\n".join(L) + "\n")
     print("wrote", out)

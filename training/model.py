@@ -107,12 +107,17 @@ def grid_centres(h, w, device=None, dtype=torch.float32):
 
 
 class Export(nn.Module):
-    """Ultralytics-layout output [B, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores."""
+    """Ultralytics-layout output [B, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores.
 
-    def __init__(self, net: UAVDet, peak=True):
+    `box_bias` (bw, bh) px is added to every box's width and height about its centre: the size
+    offset between the net's boxes and the labels' convention, fitted on train detections
+    (fit_box_bias.py), so reported boxes are as tight as the labels are."""
+
+    def __init__(self, net: UAVDet, peak=True, box_bias=(0.0, 0.0)):
         super().__init__()
         self.net = net
         self.peak = peak
+        self.box_bias = (float(box_bias[0]), float(box_bias[1]))
 
     def forward(self, images):
         heat, ltrb = self.net(images)
@@ -127,7 +132,9 @@ class Export(nn.Module):
         l, t, r, bt = ltrb[:, 0:1], ltrb[:, 1:2], ltrb[:, 2:3], ltrb[:, 3:4]
         cx = xs + (r - l) * 0.5
         cy = ys + (bt - t) * 0.5
-        out = torch.cat([cx, cy, l + r, t + bt, s], 1)
+        w = (l + r + self.box_bias[0]).clamp(min=1.0)
+        h = (t + bt + self.box_bias[1]).clamp(min=1.0)
+        out = torch.cat([cx, cy, w, h, s], 1)
         return out.flatten(2)
 
 

@@ -153,7 +153,6 @@ pub struct Stream {
     /// Set once the stream is deleted (or the server is closing): subscribers flush and close.
     pub ended: watch::Sender<bool>,
     fps: Mutex<VecDeque<Instant>>,
-    input_size: Arc<AtomicU64>,
 }
 
 impl Stream {
@@ -225,14 +224,33 @@ impl Stream {
         }
     }
 
+    /// The 503 answer of a stream whose pipeline could not be rebuilt after a failure.
+    fn failed_error(&self) -> Option<ApiError> {
+        let failed = self.failed.lock().expect("failed lock");
+        failed.as_ref().map(|why| {
+            ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "stream_failed",
+                format!(
+                    "stream `{}` cannot process frames: {why}; delete it and create it again",
+                    self.id()
+                ),
+            )
+        })
+    }
+
     /// Accepts a decoded frame: re-checks its id under the lock, queues it with `overflow`
-    /// (`None` = answer 429 when full) and records it as the last frame.
+    /// (`None` = answer 429 when full) and records it as the last frame. A failed stream
+    /// accepts nothing.
     pub fn accept(
         &self,
         app: &App,
         incoming: Incoming,
         overflow: Option<Overflow>,
     ) -> Result<(u64, watch::Receiver<Option<Outcome>>), ApiError> {
+        if let Some(err) = self.failed_error() {
+            return Err(err);
+        }
         let Incoming {
             frame_id,
             hash,
@@ -503,13 +521,12 @@ impl Stream {
     }
 }
 
-/// Keeps at most `max` detections (highest scores) and records the input size used: the
-/// `server.limits.detections_per_frame` limit, applied before the tracker sees them.
+/// Keeps at most `max` detections (highest scores): the `server.limits.detections_per_frame`
+/// limit, applied before the tracker sees them.
 struct LimitedDetector {
     inner: Box<dyn Detector>,
     max: usize,
     truncated: prometheus::IntCounter,
-    input_size: Arc<AtomicU64>,
 }
 
 impl Detector for LimitedDetector {
@@ -530,7 +547,6 @@ impl Detector for LimitedDetector {
         window: FrameWindow<'_>,
         input_size: Option<InputSize>,
     ) -> Result<DetectorOutput, DetectError> {
-        let frame = window.current;
         let mut out = self.inner.detect(window, input_size)?;
         if out.detections.len() > self.max {
             let extra = out.detections.len() - self.max;
@@ -539,28 +555,12 @@ impl Detector for LimitedDetector {
             out.detections.truncate(self.max);
             self.truncated.inc_by(extra as u64);
         }
-        let size = out
-            .input_size
-            .or(input_size)
-            .or(self.inner.native_size())
-            .unwrap_or(InputSize {
-                width: frame.width(),
-                height: frame.height(),
-            });
-        self.input_size.store(
-            ((size.width as u64) << 32) | size.height as u64,
-            Ordering::Relaxed,
-        );
         Ok(out)
     }
 }
 
 /// Builds a stream's pipeline (on a blocking thread: detectors read files or load models).
-fn build_pipeline(
-    spec: &StreamSpec,
-    app: &App,
-    input_size: Arc<AtomicU64>,
-) -> Result<(Pipeline, Vec<String>), ApiError> {
+fn build_pipeline(spec: &StreamSpec, app: &App) -> Result<(Pipeline, Vec<String>), ApiError> {
     let parsed = DetectorSpec::from_str(&spec.detector)
         .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
     let det = detect::build(&parsed, &spec.name, &spec.config)
@@ -581,7 +581,6 @@ fn build_pipeline(
             .metrics
             .detections_truncated
             .with_label_values(&[spec.id.as_str()]),
-        input_size,
     };
     Ok((
         Pipeline::new(
@@ -783,10 +782,9 @@ fn now_unix() -> f64 {
 /// Creates a stream: builds its pipeline, registers it and starts its worker (and source).
 pub async fn create(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, ApiError> {
     let spec = parse_spec(app, body)?;
-    let input_size = Arc::new(AtomicU64::new(0));
     let (pipeline, names) = {
-        let (app2, spec2, size2) = (app.clone(), spec.clone(), input_size.clone());
-        tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2, size2))
+        let (app2, spec2) = (app.clone(), spec.clone());
+        tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2))
             .await
             .map_err(|e| {
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
@@ -818,7 +816,6 @@ pub async fn create(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, ApiErro
         subscribers: AtomicUsize::new(0),
         ended: watch::channel(false).0,
         fps: Mutex::new(VecDeque::new()),
-        input_size,
         spec,
     });
     {
@@ -928,8 +925,13 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                 }
                 let now = Instant::now();
                 let fps = stream.fps_tick(now);
-                let size = stream.input_size.load(Ordering::Relaxed);
-                let (iw, ih) = ((size >> 32) as i64, (size & 0xffff_ffff) as i64);
+                // The size the detector used; a detector that does not resize (replay) sees the
+                // frame as it is.
+                let (iw, ih) = result
+                    .input_size
+                    .map_or((i64::from(frame.width()), i64::from(frame.height())), |s| {
+                        (i64::from(s.width), i64::from(s.height))
+                    });
                 let m = &app.metrics;
                 if let Some(g) = result.gflops {
                     m.detector_gflops.with_label_values(&[&id]).inc_by(g);
@@ -1005,7 +1007,19 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                 app.publish(&stream, "error", body);
                 Err(err)
             }
-            Ok(None) | Err(_) => {
+            Ok(None) => {
+                // No pipeline: an earlier rebuild failed and the stream is marked failed (frames
+                // queued before that are answered, not retried).
+                app.metrics.dropped(&id, "pipeline_error", 1);
+                Err(stream.failed_error().unwrap_or_else(|| {
+                    ApiError::new(
+                        StatusCode::SERVICE_UNAVAILABLE,
+                        "stream_failed",
+                        "the stream has no pipeline",
+                    )
+                }))
+            }
+            Err(_) => {
                 // The detector or tracker panicked: this frame is lost (counted); the pipeline is
                 // rebuilt from the stream's definition so the stream keeps working.
                 app.metrics.dropped(&id, "pipeline_error", 1);
@@ -1021,14 +1035,12 @@ async fn run_worker(app: Arc<App>, stream: Arc<Stream>, pipeline: Pipeline, mut 
                 for (kind, body) in conv.finish("pipeline_restarted") {
                     app.publish(&stream, kind, body);
                 }
-                let (app2, spec2, size2) =
-                    (app.clone(), stream.spec.clone(), stream.input_size.clone());
-                match tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2, size2))
-                    .await
-                {
+                let (app2, spec2) = (app.clone(), stream.spec.clone());
+                match tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2)).await {
                     Ok(Ok((p, names))) => {
                         pipeline = Some(p);
                         conv = EventState::new(names);
+                        *stream.failed.lock().expect("failed lock") = None;
                     }
                     _ => {
                         *stream.failed.lock().expect("failed lock") =

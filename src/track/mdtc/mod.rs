@@ -230,30 +230,40 @@ impl Mdtc {
             || (px - bx).hypot(py - by) <= radius
     }
 
-    /// Track ownership: the best confident candidate outside the gate challenges the track; once
-    /// it has persisted `switch_frames` frames it becomes the track (returned as this frame's
-    /// result).
+    /// Track ownership: confident candidates outside the gate challenge the track. The one that
+    /// continues the current challenger (overlaps it or lies in its gate) keeps its count, else
+    /// the best starts a new challenger; one that has persisted `switch_frames` frames becomes
+    /// the track (returned as this frame's result). A track whose class evidence is too weak to
+    /// be reported owns nothing: a challenger then takes over at once.
     fn challenge(
         &mut self,
-        det: Option<&Detection>,
+        outside: &[&Detection],
         detections: &[Detection],
         frame: Option<&Frame>,
     ) -> Option<TargetResult> {
-        let Some(det) = det else {
-            self.challenger = None;
-            return None;
-        };
-        let (hits, mut evidence) = match self.challenger.take() {
-            Some(c) if c.bbox.iou(&det.bbox) > 0.0 || self.in_gate(&c.bbox, &det.bbox) => {
-                (c.hits + 1, c.evidence)
-            }
-            _ => (1, ClassEvidence::new()),
+        let previous = self.challenger.take();
+        let continued = previous.as_ref().and_then(|c| {
+            best(
+                outside
+                    .iter()
+                    .copied()
+                    .filter(|d| c.bbox.iou(&d.bbox) > 0.0 || self.in_gate(&c.bbox, &d.bbox)),
+            )
+        });
+        let (det, hits, mut evidence) = match (continued, previous) {
+            (Some(d), Some(c)) => (d, c.hits + 1, c.evidence),
+            _ => (best(outside.iter().copied())?, 1, ClassEvidence::new()),
         };
         evidence.observe(
             self.evidence_of(det, detections),
             self.config.evidence_decay,
         );
-        if hits < self.config.switch_frames {
+        let owner_hidden = self.config.class_evidence
+            && self
+                .track
+                .as_ref()
+                .is_some_and(|t| t.evidence.log_odds() < self.config.evidence_thresh);
+        if hits < self.config.switch_frames && !owner_hidden {
             self.challenger = Some(Challenger {
                 bbox: det.bbox,
                 hits,
@@ -409,7 +419,7 @@ impl Mdtc {
             .filter(|d| d.score >= self.config.det_thresh);
         let (inside, outside): (Vec<&Detection>, Vec<&Detection>) =
             confident.partition(|d| self.in_gate(&pred, &d.bbox));
-        if let Some(took_over) = self.challenge(best(outside), detections, frame) {
+        if let Some(took_over) = self.challenge(&outside, detections, frame) {
             return took_over;
         }
         match best(inside) {
@@ -765,6 +775,33 @@ mod tests {
             &[det(32.0, 20.0, 0.9, 0)],
         );
         assert_eq!(r.state, TargetState::Absent);
+    }
+
+    #[test]
+    fn a_persistent_challenger_wins_even_when_clutter_outscores_it_now_and_then() {
+        let mut t = mdtc(&["mdtc.motion_gate=2.0", "mdtc.switch_frames=3"]);
+        warm_up(&mut t);
+        // The real drone sits at (70, 40); clutter elsewhere beats its score every other frame.
+        let drone = det(70.0, 40.0, 0.6, 0);
+        let states: Vec<TargetState> = (3..6u64)
+            .map(|i| {
+                let clutter = det(5.0 + 10.0 * i as f64, 50.0, 0.9, 0);
+                let dets = if i % 2 == 0 {
+                    vec![drone, clutter]
+                } else {
+                    vec![drone]
+                };
+                step(&mut t, &frame(i, None, None), &dets).state
+            })
+            .collect();
+        assert_eq!(
+            states,
+            [
+                TargetState::Absent,
+                TargetState::Absent,
+                TargetState::Confirmed
+            ]
+        );
     }
 
     #[test]
