@@ -232,12 +232,16 @@ impl Mdtc {
 
     /// Track ownership: confident candidates outside the gate challenge the track. The one that
     /// continues the current challenger (overlaps it or lies in its gate) keeps its count, else
-    /// the best starts a new challenger; one that has persisted `switch_frames` frames becomes
-    /// the track (returned as this frame's result). A track whose class evidence is too weak to
-    /// be reported owns nothing: a challenger then takes over at once.
+    /// the best starts a new challenger. One that has persisted `switch_frames` frames becomes
+    /// the track (returned as this frame's result) when the track had no confident support of
+    /// its own this frame (`owner_supported`), or when the challenger's class evidence beats the
+    /// track's: two objects that both persist do not trade the target back and forth. A track
+    /// whose class evidence is too weak to be reported owns nothing: a challenger then takes
+    /// over at once.
     fn challenge(
         &mut self,
         outside: &[&Detection],
+        owner_supported: bool,
         detections: &[Detection],
         frame: Option<&Frame>,
     ) -> Option<TargetResult> {
@@ -258,12 +262,13 @@ impl Mdtc {
             self.evidence_of(det, detections),
             self.config.evidence_decay,
         );
+        let owner_evidence = self.track.as_ref().map(|t| t.evidence.log_odds());
         let owner_hidden = self.config.class_evidence
-            && self
-                .track
-                .as_ref()
-                .is_some_and(|t| t.evidence.log_odds() < self.config.evidence_thresh);
-        if hits < self.config.switch_frames && !owner_hidden {
+            && owner_evidence.is_some_and(|e| e < self.config.evidence_thresh);
+        let stronger = !owner_supported
+            || (self.config.class_evidence
+                && owner_evidence.is_some_and(|e| evidence.log_odds() > e));
+        if !owner_hidden && (hits < self.config.switch_frames || !stronger) {
             self.challenger = Some(Challenger {
                 bbox: det.bbox,
                 hits,
@@ -419,7 +424,7 @@ impl Mdtc {
             .filter(|d| d.score >= self.config.det_thresh);
         let (inside, outside): (Vec<&Detection>, Vec<&Detection>) =
             confident.partition(|d| self.in_gate(&pred, &d.bbox));
-        if let Some(took_over) = self.challenge(&outside, detections, frame) {
+        if let Some(took_over) = self.challenge(&outside, !inside.is_empty(), detections, frame) {
             return took_over;
         }
         match best(inside) {
@@ -802,6 +807,19 @@ mod tests {
                 TargetState::Confirmed
             ]
         );
+    }
+
+    #[test]
+    fn two_persistent_objects_do_not_trade_the_target() {
+        let mut t = mdtc(&["mdtc.motion_gate=2.0", "mdtc.switch_frames=3"]);
+        warm_up(&mut t);
+        // The tracked drone keeps being detected; a static hot spot far away is detected too.
+        for i in 3..12u64 {
+            let drone = det(20.0 + 2.0 * i as f64, 20.0, 0.6, 0);
+            let spot = det(75.0, 45.0, 0.9, 0);
+            let r = step(&mut t, &frame(i, Some(drone.bbox), None), &[drone, spot]);
+            assert_eq!(r.bbox, Some(drone.bbox), "frame {i}");
+        }
     }
 
     #[test]
