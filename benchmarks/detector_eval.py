@@ -7,8 +7,8 @@
 - eval: `uavtrack eval detect` on all 54 val videos at 320x256 (streams: the frame history on);
 - stills: the same with `--stills` (every frame alone, as a folder of unrelated images);
 - negatives: only the 31 BIRD/AIRPLANE/HELICOPTER videos: false drone boxes per 100 frames;
-- camera: val upscaled to 640x512 (the other thermal camera's resolution; lossless FFV1, labels
-  scaled) at input 640x512 and 320x256;
+- camera: the 23 val drone videos upscaled to 640x512 (the other thermal camera's resolution;
+  lossless FFV1, labels scaled) at input 640x512 and 320x256;
 - latency: `uavtrack detect` on val/IR_DRONE_022 at each size on one ONNX Runtime thread
   (median / p95 of the whole detector call, from summary.json).
 Each part writes OUT/<part>*.json; the markdown summary goes to stdout.
@@ -40,7 +40,7 @@ def eval_detect(inputs, labels, model, extra, out):
 def upscaled_val(val, dest):
     """val at 640x512: FFV1 videos and labels with boxes doubled."""
     dest.mkdir(parents=True, exist_ok=True)
-    for mp4 in sorted(val.glob("*.mp4")):
+    for mp4 in sorted(val.glob("IR_DRONE_*.mp4")):
         video = dest / f"{mp4.stem}.mkv"
         if not video.exists():
             run(["ffmpeg", "-v", "error", "-y", "-i", mp4, "-vf", "scale=640:512:flags=bicubic", "-c:v", "ffv1",
@@ -82,8 +82,10 @@ def main():
         neg = [v for v in videos if "_DRONE_" not in v.name]
         rows.append(("videos without a drone", eval_detect(neg, val, a.model, [], a.out / "negatives.json")))
     if "camera" in parts:
+        # The drone videos only: the other camera is about finding drones (and 640x512 inputs
+        # cost four times the compute).
         up = upscaled_val(val, a.out / "val640")
-        ups = sorted(up.glob("*.mkv"))
+        ups = sorted(u for u in up.glob("*.mkv") if "_DRONE_" in u.name)
         for size in ["640x512", "320x256"]:
             r = eval_detect(ups, up, a.model, ["--size", size], a.out / f"camera-{size}.json")
             rows.append((f"val upscaled to 640x512, input {size}", r))

@@ -168,8 +168,16 @@ async fn default_model_is_loaded_before_ready_and_runs_on_real_frames() {
     );
     let text = get_text(&c, format!("{base}/metrics")).await;
     // Five inferences at the native size, from the card's figure.
+    let card: toml::Table = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/uavdet_ir.toml"
+    ))
+    .unwrap()
+    .parse()
+    .unwrap();
+    let per_frame = card["gflops"].as_float().unwrap();
     let gflops = metric(&text, "uavtrack_detector_gflops_total{stream=\"ir\"}").unwrap();
-    assert!((gflops - 5.0 * 0.7232).abs() < 1e-6, "{gflops}");
+    assert!((gflops - 5.0 * per_frame).abs() < 1e-6, "{gflops} vs 5 x {per_frame}");
     assert_eq!(
         metric(&text, "uavtrack_stage_seconds_count{stage=\"resize\"}"),
         Some(5.0)
