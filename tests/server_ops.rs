@@ -177,7 +177,10 @@ async fn default_model_is_loaded_before_ready_and_runs_on_real_frames() {
     .unwrap();
     let per_frame = card["gflops"].as_float().unwrap();
     let gflops = metric(&text, "uavtrack_detector_gflops_total{stream=\"ir\"}").unwrap();
-    assert!((gflops - 5.0 * per_frame).abs() < 1e-6, "{gflops} vs 5 x {per_frame}");
+    assert!(
+        (gflops - 5.0 * per_frame).abs() < 1e-6,
+        "{gflops} vs 5 x {per_frame}"
+    );
     assert_eq!(
         metric(&text, "uavtrack_stage_seconds_count{stage=\"resize\"}"),
         Some(5.0)
