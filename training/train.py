@@ -39,12 +39,28 @@ from model import UAVDet, n_params
 DRONE_SHARE = 0.5  # of the crops drawn from drone videos; the rest split equally by other class
 
 
-def sampling_weights(fs: FrameSet) -> np.ndarray:
+def held_out_videos(fs: FrameSet, fold: str) -> list[str]:
+    """Videos a cross-validation fold "K/N" leaves out: within each class, every N-th video from
+    the K-th, so a model trained without them can detect on them as on unseen videos."""
+    if not fold:
+        return []
+    k, n = map(int, fold.split("/"))
+    per_class: dict[str, list[str]] = {}
+    for name, cls, _, _ in fs.videos:
+        per_class.setdefault(cls, []).append(name)
+    return sorted(v for names in per_class.values() for i, v in enumerate(sorted(names)) if i % n == k)
+
+
+def sampling_weights(fs: FrameSet, held_out: list[str] = ()) -> np.ndarray:
     cls = np.array(fs.video_class)
+    keep = np.ones(len(fs), bool)
+    for name, _, start, m in fs.videos:
+        if name in held_out:
+            keep[start : start + m] = False
     w = np.zeros(len(fs))
     others = [c for c in np.unique(cls) if c != "DRONE"]
     for c in np.unique(cls):
-        m = cls == c
+        m = (cls == c) & keep
         share = DRONE_SHARE if c == "DRONE" else (1 - DRONE_SHARE) / len(others)
         w[m] = share / m.sum()
     return w / w.sum()
@@ -94,6 +110,10 @@ def main():
     ap.add_argument("--save-min", type=float, default=5)
     ap.add_argument("--snapshot-every", type=int, default=1000)
     ap.add_argument("--runs", type=Path, default=Path("runs"))
+    ap.add_argument("--fold", default="", help="K/N: leave out every N-th train video of each class "
+                    "from the K-th (cross-validation: detections on them tune the tracker)")
+    ap.add_argument("--init", type=Path, help="start a new schedule (fresh optimiser, step 0) from this "
+                    "checkpoint's EMA weights; ignored once --ckpt exists (then the run resumes)")
     a = ap.parse_args()
 
     torch.set_num_threads(a.threads)
@@ -105,7 +125,8 @@ def main():
         pass
     cw, ch = map(int, a.crop.split("x"))
     fs = FrameSet("train")  # train split only; val is never read here
-    weights = sampling_weights(fs)
+    held_out = held_out_videos(fs, a.fold)
+    weights = sampling_weights(fs, held_out)
     nc = len(CLASSES)
     net = UAVDet(nc)
     ema = copy.deepcopy(net).eval()
@@ -118,7 +139,7 @@ def main():
     rng = np.random.default_rng(a.seed)
     torch.manual_seed(a.seed)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    state = {"step": 0, "images": 0, "wall_s": 0.0, "curve": [], "sittings": []}
+    state = {"step": 0, "images": 0, "wall_s": 0.0, "curve": [], "sittings": [], "held_out": held_out}
     if a.ckpt.exists():
         ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
         net.load_state_dict(ck["model"])
@@ -128,6 +149,14 @@ def main():
         torch.set_rng_state(ck["torch_rng"])
         state = ck["state"]
         print(f"resumed {a.ckpt} at step {state['step']} ({state['images']} images)", flush=True)
+    elif a.init:
+        ck = torch.load(a.init, map_location="cpu", weights_only=False)
+        net.load_state_dict(ck["ema"])
+        ema.load_state_dict(ck["ema"])
+        # images seen before this schedule, so the learning curve counts every crop the weights saw
+        state["init"] = {"from": str(a.init), "step": ck["state"]["step"],
+                         "images": ck["state"].get("init", {}).get("images", 0) + ck["state"]["images"]}
+        print(f"new schedule from {a.init} ({state['init']['images']} images seen)", flush=True)
     state["sittings"].append({"start_step": state["step"], "commit": commit, "threads": a.threads,
                               "args": {k: str(v) for k, v in vars(a).items()}})
     name = a.ckpt.stem
@@ -141,6 +170,9 @@ def main():
                     "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "state": state,
                     "arch": {"nc": nc, "history": 2}}, tmp)
         tmp.replace(a.ckpt)
+
+    def images_seen():
+        return state.get("init", {}).get("images", 0) + state["images"]
 
     t0 = time.time()
     wall0 = state["wall_s"]
@@ -186,7 +218,7 @@ def main():
                   + f" img/s {(state['images'] - state['sittings'][-1]['start_step'] * a.batch) / el:.1f}", flush=True)
             run = {"loss": 0.0, "heat": 0.0, "box": 0.0, "n": 0}
         if step % a.snapshot_every == 0:
-            torch.save({"model": ema.state_dict(), "step": step, "images": state["images"]},
+            torch.save({"model": ema.state_dict(), "step": step, "images": images_seen()},
                        a.runs / name / f"snap_{step:06d}.pt")
         if time.time() - last_save > a.save_min * 60:
             state["wall_s"] = wall0 + time.time() - t0
@@ -194,7 +226,7 @@ def main():
             last_save = time.time()
     state["wall_s"] = wall0 + time.time() - t0
     save()
-    torch.save({"model": ema.state_dict(), "step": state["step"], "images": state["images"]}, a.runs / name / "last.pt")
+    torch.save({"model": ema.state_dict(), "step": state["step"], "images": images_seen()}, a.runs / name / "last.pt")
     print(f"stopped at step {state['step']} of {a.steps}, {state['images']} images, "
           f"{state['wall_s']/60:.1f} min in all", flush=True)
 

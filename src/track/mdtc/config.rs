@@ -50,7 +50,7 @@ pub struct MdtcConfig {
     /// log-odds reach `evidence_thresh`.
     pub class_evidence: bool,
     /// Weight of the evidence already accumulated when a new box adds its own (0..1; 0 = only
-    /// the current box counts).
+    /// the current box counts); also the memory of the ownership support (`switch_frames`).
     pub evidence_decay: f64,
     pub evidence_thresh: f64,
 }

@@ -32,6 +32,10 @@ struct MotionTrack {
     frames_unmatched: u32,
     /// Consecutive frames output from the prediction alone (coasting improvement).
     coasted: u32,
+    /// Consecutive frames without a confident candidate in the motion gate (ownership).
+    unsupported: u32,
+    /// Decayed sum of the best confident in-gate score per frame (0 for a frame without one).
+    support: f64,
     evidence: ClassEvidence,
 }
 
@@ -42,6 +46,8 @@ impl MotionTrack {
             reference,
             frames_unmatched: 0,
             coasted: 0,
+            unsupported: 0,
+            support: 0.0,
             evidence,
         }
     }
@@ -63,6 +69,8 @@ struct Tentative {
 struct Challenger {
     bbox: BBox,
     hits: u32,
+    /// Decayed sum of its scores, as the track's `support`.
+    support: f64,
     evidence: ClassEvidence,
 }
 
@@ -233,15 +241,16 @@ impl Mdtc {
     /// Track ownership: confident candidates outside the gate challenge the track. The one that
     /// continues the current challenger (overlaps it or lies in its gate) keeps its count, else
     /// the best starts a new challenger. One that has persisted `switch_frames` frames becomes
-    /// the track (returned as this frame's result) when the track had no confident support of
-    /// its own this frame (`owner_supported`), or when the challenger's class evidence beats the
-    /// track's: two objects that both persist do not trade the target back and forth. A track
-    /// whose class evidence is too weak to be reported owns nothing: a challenger then takes
-    /// over at once.
+    /// the track (returned as this frame's result) when the track has had no confident support
+    /// of its own for `switch_frames` frames (`owner_lost`), or when the challenger's support
+    /// (the decayed sum of its scores) exceeds the track's: a clutter spot that has waited all
+    /// along at 0.3 does not take a 0.45 drone that looks like a bird for a frame or two, and a
+    /// drone seen at 0.5 wins back a target that a 0.3 spot took. A track whose class evidence is
+    /// too weak to be reported owns nothing: a challenger then takes over at once.
     fn challenge(
         &mut self,
         outside: &[&Detection],
-        owner_supported: bool,
+        owner_lost: bool,
         detections: &[Detection],
         frame: Option<&Frame>,
     ) -> Option<TargetResult> {
@@ -254,30 +263,32 @@ impl Mdtc {
                     .filter(|d| c.bbox.iou(&d.bbox) > 0.0 || self.in_gate(&c.bbox, &d.bbox)),
             )
         });
-        let (det, hits, mut evidence) = match (continued, previous) {
-            (Some(d), Some(c)) => (d, c.hits + 1, c.evidence),
-            _ => (best(outside.iter().copied())?, 1, ClassEvidence::new()),
+        let decay = self.config.evidence_decay;
+        let (det, hits, support, mut evidence) = match (continued, previous) {
+            (Some(d), Some(c)) => (d, c.hits + 1, c.support, c.evidence),
+            _ => (best(outside.iter().copied())?, 1, 0.0, ClassEvidence::new()),
         };
-        evidence.observe(
-            self.evidence_of(det, detections),
-            self.config.evidence_decay,
-        );
-        let owner_evidence = self.track.as_ref().map(|t| t.evidence.log_odds());
+        let support = decay * support + f64::from(det.score);
+        evidence.observe(self.evidence_of(det, detections), decay);
         let owner_hidden = self.config.class_evidence
-            && owner_evidence.is_some_and(|e| e < self.config.evidence_thresh);
-        let stronger = !owner_supported
-            || (self.config.class_evidence
-                && owner_evidence.is_some_and(|e| evidence.log_odds() > e));
+            && self
+                .track
+                .as_ref()
+                .is_some_and(|t| t.evidence.log_odds() < self.config.evidence_thresh);
+        let stronger = owner_lost || self.track.as_ref().is_some_and(|t| support > t.support);
         if !owner_hidden && (hits < self.config.switch_frames || !stronger) {
             self.challenger = Some(Challenger {
                 bbox: det.bbox,
                 hits,
+                support,
                 evidence,
             });
             return None;
         }
         let reference = frame.and_then(|f| Patch::extract(f.gray(), &det.bbox));
-        self.track = Some(MotionTrack::start(&det.bbox, reference, evidence));
+        let mut track = MotionTrack::start(&det.bbox, reference, evidence);
+        track.support = support;
+        self.track = Some(track);
         self.tentative = None;
         self.remember(det.bbox);
         Some(result(TargetState::Confirmed, det.bbox, det, None))
@@ -424,7 +435,18 @@ impl Mdtc {
             .filter(|d| d.score >= self.config.det_thresh);
         let (inside, outside): (Vec<&Detection>, Vec<&Detection>) =
             confident.partition(|d| self.in_gate(&pred, &d.bbox));
-        if let Some(took_over) = self.challenge(&outside, !inside.is_empty(), detections, frame) {
+        let decay = self.config.evidence_decay;
+        let owner_lost = self.track.as_mut().is_some_and(|t| {
+            let score = best(inside.iter().copied()).map_or(0.0, |d| f64::from(d.score));
+            t.support = decay * t.support + score;
+            t.unsupported = if inside.is_empty() {
+                t.unsupported + 1
+            } else {
+                0
+            };
+            t.unsupported >= self.config.switch_frames
+        });
+        if let Some(took_over) = self.challenge(&outside, owner_lost, detections, frame) {
             return took_over;
         }
         match best(inside) {
@@ -813,13 +835,60 @@ mod tests {
     fn two_persistent_objects_do_not_trade_the_target() {
         let mut t = mdtc(&["mdtc.motion_gate=2.0", "mdtc.switch_frames=3"]);
         warm_up(&mut t);
-        // The tracked drone keeps being detected; a static hot spot far away is detected too.
-        for i in 3..12u64 {
-            let drone = det(20.0 + 2.0 * i as f64, 20.0, 0.6, 0);
-            let spot = det(75.0, 45.0, 0.9, 0);
+        // The tracked drone keeps being detected; a static hot spot far away is detected too,
+        // a little less confidently.
+        for i in 3..40u64 {
+            let drone = det(20.0 + 0.5 * i as f64, 20.0, 0.6, 0);
+            let spot = det(75.0, 45.0, 0.5, 0);
             let r = step(&mut t, &frame(i, Some(drone.bbox), None), &[drone, spot]);
             assert_eq!(r.bbox, Some(drone.bbox), "frame {i}");
         }
+    }
+
+    #[test]
+    fn a_clearly_stronger_persistent_object_wins_a_weakly_held_target() {
+        let mut t = mdtc(&["mdtc.motion_gate=2.0", "mdtc.switch_frames=3"]);
+        // A clutter spot took the target first and keeps being detected at 0.3.
+        let spot = det(75.0, 45.0, 0.3, 0);
+        for i in 0..20u64 {
+            step(&mut t, &frame(i, None, None), &[spot]);
+        }
+        // The drone appears elsewhere at 0.6: not at once, but after some frames it owns it.
+        let states: Vec<bool> = (20..40u64)
+            .map(|i| {
+                let drone = det(20.0, 20.0, 0.6, 0);
+                step(&mut t, &frame(i, None, None), &[spot, drone]).bbox == Some(drone.bbox)
+            })
+            .collect();
+        assert!(!states[0] && !states[2], "{states:?}");
+        assert!(states[15..].iter().all(|&b| b), "{states:?}");
+    }
+
+    #[test]
+    fn one_weak_frame_of_the_drone_does_not_hand_it_to_waiting_clutter() {
+        let mut t = mdtc(&["mdtc.motion_gate=2.0", "mdtc.switch_frames=3"]);
+        warm_up(&mut t);
+        let spot = det(75.0, 45.0, 0.3, 0);
+        for i in 3..12u64 {
+            let drone = det(20.0 + 2.0 * i as f64, 20.0, 0.6, 0);
+            // Every third frame the drone's box falls below theta_d (it looks like a bird then).
+            let drone = if i % 3 == 0 {
+                Detection {
+                    score: 0.2,
+                    ..drone
+                }
+            } else {
+                drone
+            };
+            let r = step(&mut t, &frame(i, Some(drone.bbox), None), &[drone, spot]);
+            assert_eq!(r.bbox, Some(drone.bbox), "frame {i}");
+        }
+        // Gone for good: the waiting spot takes over once the track has been unsupported for
+        // switch_frames frames.
+        let states: Vec<_> = (12..15u64)
+            .map(|i| step(&mut t, &frame(i, None, None), &[spot]).bbox)
+            .collect();
+        assert_eq!(states.last(), Some(&Some(spot.bbox)));
     }
 
     #[test]
