@@ -1,8 +1,22 @@
-set -e
+#!/usr/bin/env bash
+# From a finished checkpoint to a candidate model and its val figures (nothing is overwritten in
+# models/ until you copy the candidate there):
+#   bash training/finalize.sh checkpoints/uavdet_ir_v2b.pt runs/v2b
+# 1. raw export; 2. detections on 30 train drone videos; 3. box-size offset fitted on them;
+# 4. export with the offset to RUN/model.onnx; 5. `uavtrack eval detect` figures on all of val
+# (benchmarks/detector_eval.py, parts eval,stills,negatives) in RUN/eval/.
+set -euo pipefail
 cd "$(dirname "$0")"
+CKPT=$1
+RUN=$2
+SHARED=${UAVTRACK_SHARED:-../../shared}
 export OMP_NUM_THREADS=1
-.venv/bin/python export.py runs/r2/last.pt ../models/uavdet_ir.onnx 2>&1 | grep -v -i warn
-.venv/bin/python evaluate.py ../models/uavdet_ir.onnx --sizes 320x256 --every 2 --no-latency --json runs/r2/ev_320.json
-.venv/bin/python evaluate.py ../models/uavdet_ir.onnx --sizes 160x128 256x192 480x384 --every 3 --no-latency --json runs/r2/ev_other.json
-.venv/bin/python evaluate.py ../models/uavdet_ir.onnx --sizes 640x512 --every 6 --no-latency --json runs/r2/ev_640.json
-echo EVAL_DONE
+mkdir -p "$RUN"
+.venv/bin/python export.py "$CKPT" "$RUN/raw.onnx" 2>&1 | grep -v -i warn
+rm -rf "$RUN/train-dets"
+../target/release/uavtrack detect --input $(ls "$SHARED"/data/ir-drone/train/IR_DRONE_*.mp4 | head -30) \
+    --detector "$RUN/raw.onnx" --out "$RUN/train-dets" --set onnx.intra_threads=1 > /dev/null
+.venv/bin/python fit_box_bias.py "$RUN/train-dets" --labels "$SHARED/data/ir-drone/train" --json "$RUN/box_bias.json"
+BIAS=$(.venv/bin/python -c "import json,sys; d=json.load(open(sys.argv[1])); print(*d['box_bias'])" "$RUN/box_bias.json")
+.venv/bin/python export.py "$CKPT" "$RUN/model.onnx" --box-bias $BIAS 2>&1 | grep -v -i warn
+python3 ../benchmarks/detector_eval.py --model "$RUN/model.onnx" --out "$RUN/eval" --parts eval,stills,negatives

@@ -161,9 +161,17 @@ impl Mdtc {
     }
 
     /// The evidence `det` adds: its target score against the strongest other class on its box.
+    /// A box below theta_d can keep a track alive but never make it more drone-like: otherwise
+    /// a bird that the detector calls "drone" at 0.1 (and nothing else) would build evidence
+    /// from boxes too weak to start a track.
     fn evidence_of(&self, det: &Detection, detections: &[Detection]) -> f64 {
         let rival = rival_score(&det.bbox, detections, &self.target_ids);
-        frame_evidence(det.score, rival, self.config.candidate_min_score)
+        let e = frame_evidence(det.score, rival, self.config.candidate_min_score);
+        if det.score < self.config.det_thresh {
+            e.min(0.0)
+        } else {
+            e
+        }
     }
 
     /// Adds `det` (just matched to the track) to the track's class evidence.
@@ -942,6 +950,26 @@ mod tests {
             &[det(20.0, 20.0, 0.4, 0), det(20.5, 20.0, 0.6, 1)],
         );
         assert_eq!(r.state, TargetState::Confirmed);
+    }
+
+    #[test]
+    fn low_score_boxes_never_raise_a_track_above_the_evidence_threshold() {
+        let mut t = mdtc(&["mdtc.class_evidence=true", "mdtc.evidence_thresh=3.0"]);
+        // One confident box (evidence ~2.1 < 3), then the same object at 0.15 frame after frame.
+        let first = det(20.0, 20.0, 0.3, 0);
+        assert_eq!(
+            step(&mut t, &frame(0, None, None), &[first]).state,
+            TargetState::Absent
+        );
+        for i in 1..10u64 {
+            let weak = det(20.0 + 0.5 * i as f64, 20.0, 0.15, 0);
+            let r = step(&mut t, &frame(i, None, None), &[weak]);
+            assert_eq!(r.state, TargetState::Absent, "frame {i}");
+        }
+        // Confident boxes of it do: the second one in a row reaches the threshold.
+        let r = step(&mut t, &frame(10, None, None), &[det(25.0, 20.0, 0.3, 0)]);
+        let r2 = step(&mut t, &frame(11, None, None), &[det(25.5, 20.0, 0.3, 0)]);
+        assert_eq!((r.state, r2.state), (TargetState::Absent, TargetState::Confirmed));
     }
 
     #[test]
