@@ -969,7 +969,10 @@ mod tests {
         // Confident boxes of it do: the second one in a row reaches the threshold.
         let r = step(&mut t, &frame(10, None, None), &[det(25.0, 20.0, 0.3, 0)]);
         let r2 = step(&mut t, &frame(11, None, None), &[det(25.5, 20.0, 0.3, 0)]);
-        assert_eq!((r.state, r2.state), (TargetState::Absent, TargetState::Confirmed));
+        assert_eq!(
+            (r.state, r2.state),
+            (TargetState::Absent, TargetState::Confirmed)
+        );
     }
 
     #[test]
