@@ -12,6 +12,10 @@ RUN=$2
 SHARED=${UAVTRACK_SHARED:-../../shared}
 export OMP_NUM_THREADS=1
 mkdir -p "$RUN"
+# the bundled card gives the input layout, classes and history (same architecture); its figures
+# are the old model's until make_card.py writes the new card
+cp ../models/uavdet_ir.toml "$RUN/raw.toml"
+cp ../models/uavdet_ir.toml "$RUN/model.toml"
 .venv/bin/python export.py "$CKPT" "$RUN/raw.onnx" 2>&1 | grep -v -i warn
 rm -rf "$RUN/train-dets"
 ../target/release/uavtrack detect --input $(ls "$SHARED"/data/ir-drone/train/IR_DRONE_*.mp4 | head -30) \

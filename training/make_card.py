@@ -54,7 +54,7 @@ def main():
     ap.add_argument("--negatives", type=Path, required=True)
     ap.add_argument("--latency", nargs="+", default=[], help="SIZE=summary.json")
     ap.add_argument("--box-bias", type=Path, required=True)
-    ap.add_argument("--curve", type=Path)
+    ap.add_argument("--curve", type=Path, nargs="+", default=[], help="curve.py JSON of each schedule, in order")
     ap.add_argument("--conf", type=float, default=0.25)
     ap.add_argument("--notes", default="")
     a = ap.parse_args()
@@ -99,10 +99,21 @@ def main():
     L.append(f"history = {HISTORY}  # a still image (no earlier frame) is [t, t, t]; training saw that case 15% of the time")
     L.append("")
     L.append("[training]")
-    L.append(f"command = {q('cd training && ' + 'OMP_NUM_THREADS=1 .venv/bin/python train.py --steps ' + first['args']['steps'] + ' --ckpt checkpoints/uavdet_ir_v2.pt')}")
-    L.append(f"checkpoint = {q('training/checkpoints/uavdet_ir_v2.pt')}  # resumable: weights, EMA, optimiser, step, data-order RNG")
-    L.append(f"steps = {state['step']}")
-    L.append(f"images_seen = {state['images']}")
+    ckpt = f"checkpoints/{a.ckpt.name}"
+    train = "OMP_NUM_THREADS=1 .venv/bin/python train.py"
+    command = f"{train} --steps {first['args']['steps']} --ckpt {ckpt}"
+    for k in ("lr", "fold"):
+        if first["args"].get(k) not in (None, "", "None", "0.003"):
+            command += f" --{k} {first['args'][k]}"
+    init = state.get("init")
+    if init:  # a second schedule started from an earlier checkpoint's EMA weights
+        command += f" --init {init['from']}"
+    L.append(f"command = {q('cd training && ' + command)}")
+    if init:
+        L.append(f"init = {q(init['from'])}  # its own schedule: {init['step']} steps, {init['images']} images")
+    L.append(f"checkpoint = {q('training/' + ckpt)}  # resumable: weights, EMA, optimiser, step, data-order RNG")
+    L.append(f"steps = {state['step']}  # of this schedule")
+    L.append(f"images_seen = {state['images'] + (init['images'] if init else 0)}  # all schedules")
     L.append(f"wall_time_min = {state['wall_s'] / 60:.1f}")
     L.append(f"sittings = {len(state['sittings'])}  # resumed from the checkpoint this many times minus one")
     L.append("threads = 1  # one CPU thread, no GPU")
@@ -129,10 +140,10 @@ def main():
     L.append("")
     L.append('[metrics."320x256-stills"]  # every frame alone: the history filled with the frame itself')
     L += metric_lines(stills)
-    if a.curve and a.curve.exists():
+    if a.curve:
         L.append("")
         L.append("[metrics.curve]  # val drone AP50 of the EMA snapshots (Python evaluator, one labelled frame in 10)")
-        rows = json.loads(a.curve.read_text())
+        rows = [r for c in a.curve for r in json.loads(c.read_text())]
         L.append(f"images_seen = [{', '.join(str(r['images']) for r in rows)}]")
         L.append(f"drone_ap50 = [{', '.join(str(r['drone_ap50']) for r in rows)}]")
     L.append("")
