@@ -23,17 +23,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+from antiuav_val import subset_gt
+from spliced import iou
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release" / "uavtrack"
 DRONE = 0
-
-
-def iou(a, b):
-    ix = max(0.0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = a[2] * a[3] + b[2] * b[3] - inter
-    return inter / union if union > 0 else 0.0
 
 
 def read_dets(path):
@@ -91,10 +86,7 @@ def main():
                 (d / f"{v}.json").write_text(json.dumps({"res": res}))
         groups = {"DRONE": [v for v in videos if "_DRONE_" in v], "all": videos}
         for g, names in groups.items():
-            gt_dir = tmp / f"gt-{g}"
-            gt_dir.mkdir()
-            for v in names:
-                (gt_dir / f"{v}.json").symlink_to(labels / f"{v}.json")
+            gt_dir = subset_gt(labels, names, tmp / f"gt-{g}")
             for name in ["detector", "oracle selection", "oracle selection + smoothed size"]:
                 pred = tmp / name.replace(" ", "_").replace("+", "p")
                 out = subprocess.run([BIN, "eval", "antiuav", "--pred", pred, "--gt", gt_dir, "--json"],
