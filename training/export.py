@@ -22,7 +22,7 @@ import onnxruntime as ort
 import torch
 
 from data import CLASSES, HISTORY, FrameSet, letterbox
-from model import MAX_STRIDE, Export, UAVDet
+from model import MAX_STRIDE, Export, UAVDet, fuse_space_to_depth
 
 
 def main():
@@ -38,11 +38,15 @@ def main():
     net = UAVDet(len(CLASSES))
     ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
     net.load_state_dict(ck["ema"] if "ema" in ck else ck["model"])
+    net.eval()
+    # the exported graph uses the strided-conv form; the check below compares it with `model`,
+    # the net as trained
     model = Export(net, box_bias=a.box_bias).eval()
+    exported = Export(fuse_space_to_depth(net), box_bias=a.box_bias).eval()
     x = torch.zeros(1, 3, 256, 320)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(
-        model, (x,), str(a.out), input_names=["images"], output_names=["output0"],
+        exported, (x,), str(a.out), input_names=["images"], output_names=["output0"],
         dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "anchors"}},
         opset_version=a.opset, do_constant_folding=True, dynamo=False,
     )

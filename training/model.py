@@ -100,6 +100,35 @@ class UAVDet(nn.Module):
         return heat, ltrb
 
 
+def _strided_conv(s2d: SpaceToDepth, conv: nn.Conv2d) -> nn.Conv2d:
+    """The convolution on the input that equals `conv` applied after `s2d`: a k x k conv over
+    r x r cells is a (k r) x (k r) conv with stride r, padding p r (same MACs). Weight channel
+    c r r + i r + j (pixel (i, j) of cell channel c) moves to kernel position (ky r + i, kx r + j)."""
+    r, k, p = s2d.r, conv.kernel_size[0], conv.padding[0]
+    o, cin = conv.out_channels, conv.in_channels // (r * r)
+    w = conv.weight.detach().reshape(o, cin, r, r, k, k).permute(0, 1, 4, 2, 5, 3).reshape(o, cin, k * r, k * r)
+    out = nn.Conv2d(cin, o, k * r, stride=r, padding=p * r, bias=conv.bias is not None)
+    out.weight.data.copy_(w)
+    if conv.bias is not None:
+        out.bias.data.copy_(conv.bias.detach())
+    return out
+
+
+def fuse_space_to_depth(net: UAVDet) -> UAVDet:
+    """A copy of `net` for inference with every space-to-depth + conv pair replaced by the equal
+    strided convolution: the same function, but ONNX Runtime runs it without the 6-D transposes
+    that pixel_unshuffle exports to (18% of the one-thread time at 320x256)."""
+    import copy
+
+    net = copy.deepcopy(net).eval()
+    for seq in (net.stem, net.s8, net.s16, net.s32):
+        s2d, convbn = seq[0], seq[1]
+        assert isinstance(s2d, SpaceToDepth) and isinstance(convbn, ConvBN)
+        convbn[0] = _strided_conv(s2d, convbn[0])
+        seq[0] = nn.Identity()
+    return net
+
+
 def grid_centres(h, w, device=None, dtype=torch.float32):
     ys = (torch.arange(h, device=device, dtype=dtype) + 0.5) * STRIDE
     xs = (torch.arange(w, device=device, dtype=dtype) + 0.5) * STRIDE
