@@ -7,13 +7,19 @@ the ablation, scores them with `uavtrack eval antiuav`, DRONE videos and the oth
 AIRPLANE, HELICOPTER: false alarms) separately, and prints markdown tables.
 
     python3 benchmarks/antiuav_val.py [--shared ../shared] [--seed 0] [--out out/bench-antiuav]
-        [--split val|train] [--per-class N] [--detector SPEC]
+        [--split val|train] [--per-class N] [--videos LIST] [--detector SPEC | --dets DIR]
 
 Without --detector, detections are simulated from the labels; with it (e.g. `uavdet_ir`, the
 project's own model), `uavtrack detect` runs once and every variant replays its detections.
 
-Variants are compared on train (`--split train --per-class 10`) and reported on val, so the
-improvements are not tuned on the numbers they are reported with.
+With --dets, every variant replays detections made beforehand (`uavtrack detect`'s output), e.g.
+those of the cross-validation detector on the train videos it never saw (--videos names them):
+
+    python3 benchmarks/antiuav_val.py --split train --videos benchmarks/results/fold0-held-out.txt \
+        --dets training/runs/fold0/heldout-dets
+
+Variants are compared on train (held-out detections, or `--split train --per-class 10`) and
+reported on val, so the improvements are not tuned on the numbers they are reported with.
 """
 import argparse
 import json
@@ -80,27 +86,34 @@ def main():
     ap.add_argument("--threads", type=int, default=1, help="ONNX Runtime threads of the detector run")
     ap.add_argument("--split", default="val", choices=["val", "train"])
     ap.add_argument("--per-class", type=int, default=0, help="first N videos per class (0 = all)")
+    ap.add_argument("--videos", type=Path, help="file with the video names to use, one per line")
     ap.add_argument("--detector", default=None, help="run this detector instead of simulating")
+    ap.add_argument("--dets", type=Path, help="replay these detections instead of simulating")
     ap.add_argument("--variants", default="", help="comma-separated labels (or their first word) to run")
     ap.add_argument("--json", type=Path, help="also write every score here")
     a = ap.parse_args()
     val = Path(a.shared) / "data" / "ir-drone" / a.split
-    source = f"detector-{Path(a.detector).stem}" if a.detector else f"seed{a.seed}"
+    if a.detector and a.dets:
+        ap.error("--detector and --dets exclude each other")
+    source = (f"detector-{Path(a.detector).stem}" if a.detector
+              else f"dets-{a.dets.name}" if a.dets else f"seed{a.seed}")
     out = Path(a.out or ROOT / "out" / f"bench-antiuav-{a.split}-{source}")
     run(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
-    dets = out / "dets"
+    dets = a.dets or out / "dets"
     videos = sorted(p.stem for p in val.glob("*.mp4"))
+    if a.videos:
+        listed = set(a.videos.read_text().split())
+        videos = [v for v in videos if v in listed]
     if a.per_class:
         by_class = {}
         for v in videos:
             by_class.setdefault(v.split("_")[1], []).append(v)
         videos = sorted(v for vs in by_class.values() for v in vs[: a.per_class])
-    if a.detector:
-        if not (dets / "summary.json").exists():
-            run([BIN, "detect", "--input", *[val / f"{v}.mp4" for v in videos],
-                 "--detector", a.detector, "--out", dets,
-                 "--set", f"onnx.intra_threads={a.threads}"])
-    else:
+    if a.detector and not (dets / "summary.json").exists():
+        run([BIN, "detect", "--input", *[val / f"{v}.mp4" for v in videos],
+             "--detector", a.detector, "--out", dets,
+             "--set", f"onnx.intra_threads={a.threads}"])
+    elif not a.detector and not a.dets:
         run([BIN, "simulate-detections", "--labels", val, "--out", dets, "--seed", a.seed])
     groups = {
         "DRONE": subset_gt(val, [v for v in videos if "_DRONE_" in v], out / "gt-drone"),

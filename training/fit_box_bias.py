@@ -7,6 +7,9 @@ Every drone box >= --conf that overlaps a labelled drone at IoU >= --iou is a ma
 offset is the mean of (label - box) width and height, in pixels of the 320x256 frames (the
 model's native input, so input and frame pixels agree). Prints the offsets and the mean IoU
 before and after applying them; `export.py --box-bias BW BH` bakes them into the model.
+`--apply OUT` also writes the detections with the fitted offsets to OUT, as the model exported
+with them would give them (every class; size + offset about the same centre, at least 1 px), so a
+tracker can be tuned on them without exporting and detecting again.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ def main():
     ap.add_argument("--conf", type=float, default=0.25)
     ap.add_argument("--iou", type=float, default=0.3)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--apply", type=Path, metavar="OUT", help="write the offset detections here")
     a = ap.parse_args()
     rows = pairs(a.dets, a.labels, a.conf)
     d = np.array([r[3] for r in rows], float).reshape(-1, 4)
@@ -67,6 +71,26 @@ def main():
     print(json.dumps(res))
     if a.json:
         a.json.write_text(json.dumps(res, indent=1))
+    if a.apply:
+        apply_bias(a.dets, a.apply, bw, bh)
+
+
+def apply_bias(src: Path, dest: Path, bw: float, bh: float):
+    import shutil
+
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in src.iterdir():
+        if f.suffix != ".txt" or f.name == "classes.txt":
+            shutil.copy(f, dest / f.name)
+            continue
+        out = []
+        for line in f.read_text().splitlines():
+            p = line.split(",")
+            x, y, w, h = map(float, p[2:6])
+            nw, nh = max(1.0, w + bw), max(1.0, h + bh)
+            p[2:6] = [f"{x + (w - nw) / 2:.2f}", f"{y + (h - nh) / 2:.2f}", f"{nw:.2f}", f"{nh:.2f}"]
+            out.append(",".join(p))
+        (dest / f.name).write_text("\n".join(out) + "\n" if out else "")
 
 
 if __name__ == "__main__":
