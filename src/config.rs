@@ -111,6 +111,9 @@ pub struct OnnxConfig {
     /// Folder searched for `--detector NAME` and `cards/NAME.toml`.
     pub models_dir: String,
     pub intra_threads: usize,
+    /// Sessions of one model that may run at once (streams infer in parallel, each on its
+    /// own); 0 = one per CPU core.
+    pub max_sessions: usize,
     pub graph_optimization: GraphOptimization,
     pub execution_provider: ExecutionProviderName,
     pub cuda_device: i32,

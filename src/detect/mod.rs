@@ -19,6 +19,8 @@ pub struct DetectorOutput {
     pub elapsed: Duration,
     /// The part of `elapsed` spent resizing and normalising the frame into the model's input.
     pub preprocess: Duration,
+    /// The part of `elapsed` spent waiting for a model session other streams were using.
+    pub session_wait: Duration,
     /// Compute spent by the call, when the detector knows it (from its model card).
     pub gflops: Option<f64>,
     /// The input size actually used, when the detector resizes.

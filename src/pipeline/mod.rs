@@ -28,6 +28,9 @@ pub struct FrameResult {
     pub detections: usize,
     /// The detector's resize/normalisation of the frame (part of its call, not of `detect_time`).
     pub resize_time: Duration,
+    /// The detector's wait for a model session other streams were using (part of its call, not
+    /// of `detect_time`).
+    pub session_wait: Duration,
     /// The rest of the detector's call: inference and decoding.
     pub detect_time: Duration,
     /// Compute the detector spent, when it knows it.
@@ -131,7 +134,10 @@ impl Pipeline {
             output,
             detections: detected.detections.len(),
             resize_time: detected.preprocess,
-            detect_time: detected.elapsed.saturating_sub(detected.preprocess),
+            session_wait: detected.session_wait,
+            detect_time: detected
+                .elapsed
+                .saturating_sub(detected.preprocess + detected.session_wait),
             gflops: detected.gflops,
             input_size: detected.input_size,
             track_time: start.elapsed(),

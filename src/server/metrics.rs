@@ -9,7 +9,14 @@ use prometheus::{
 
 /// Stages timed per frame.
 pub const STAGES: &[&str] = &[
-    "queue", "decode", "resize", "detect", "track", "events", "total",
+    "queue",
+    "decode",
+    "resize",
+    "session_wait",
+    "detect",
+    "track",
+    "events",
+    "total",
 ];
 
 /// Why a frame was dropped.
@@ -98,7 +105,7 @@ impl Metrics {
             stage_seconds: reg!(HistogramVec::new(
                 HistogramOpts::new(
                     "uavtrack_stage_seconds",
-                    "Per-frame latency by stage: queue wait, decode, detect, track, events, total (receipt to result)."
+                    "Per-frame latency by stage: queue wait, decode, resize, session wait, detect, track, events, total (receipt to result)."
                 )
                 .buckets(latency_buckets()),
                 &["stage"]

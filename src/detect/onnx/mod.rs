@@ -10,13 +10,14 @@
 pub mod card;
 pub mod layout;
 pub mod nms;
+pub mod pool;
 pub mod preprocess;
 pub mod runtime;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use ort::ep::{self, ExecutionProvider as _};
 use ort::session::Session;
@@ -25,6 +26,7 @@ use ort::value::TensorRef;
 
 use self::card::{ModelCard, card_candidates};
 use self::layout::{DecodeParams, Layout};
+use self::pool::Pool;
 use self::preprocess::Preprocessor;
 use super::{DetectError, Detector, DetectorOutput};
 use crate::config::{ExecutionProviderName, GraphOptimization, OnnxConfig};
@@ -64,7 +66,7 @@ pub struct OnnxModel {
     /// run from the actual shape (`[1, N, 5+nc]`: YOLOv5 or YOLOX).
     layout: Option<Layout>,
     output_index: usize,
-    session: Mutex<Session>,
+    sessions: Pool<Session>,
 }
 
 impl std::fmt::Debug for OnnxModel {
@@ -210,6 +212,11 @@ impl OnnxModel {
             card_path.display(),
             layout
         );
+        let max = match config.max_sessions {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
+        };
+        let (real, config) = (real.to_path_buf(), config.clone());
         Ok(Self {
             path: shown.to_path_buf(),
             card,
@@ -217,7 +224,7 @@ impl OnnxModel {
             native,
             layout,
             output_index,
-            session: Mutex::new(session),
+            sessions: Pool::new(session, max, move || build_session(env, &real, &config)),
         })
     }
 
@@ -234,26 +241,31 @@ impl OnnxModel {
     }
 
     /// Runs the model on a preprocessed `[1, 3, H, W]` tensor and decodes its output
-    /// (candidates in input pixels, before NMS).
-    fn infer(&self, tensor: &[f32], params: &DecodeParams) -> Result<Vec<Detection>, String> {
+    /// (candidates in input pixels, before NMS); also returns the wait for a free session.
+    fn infer(
+        &self,
+        tensor: &[f32],
+        params: &DecodeParams,
+    ) -> Result<(Vec<Detection>, Duration), String> {
         let size = params.input;
         let shape = [1usize, 3, size.height as usize, size.width as usize];
-        let value = TensorRef::from_array_view((shape, tensor)).map_err(|e| e.to_string())?;
-        // A panic elsewhere while holding the lock leaves the session itself intact.
-        let mut session = self.session.lock().unwrap_or_else(|p| p.into_inner());
-        let outputs = session
-            .run(ort::inputs![value])
-            .map_err(|e| format!("inference failed at {size}: {e}"))?;
-        let (out_shape, data) = outputs[self.output_index]
-            .try_extract_tensor::<f32>()
-            .map_err(|e| format!("cannot read the output: {e}"))?;
-        let dims: Vec<usize> = out_shape
-            .iter()
-            .map(|&d| usize::try_from(d))
-            .collect::<Result<_, _>>()
-            .map_err(|_| format!("output shape {out_shape:?} has a negative dimension"))?;
-        let layout = layout::resolve(self.layout, &dims, params)?;
-        layout::decode(layout, &dims, data, params)
+        let (decoded, waited) = self.sessions.run(|session| {
+            let value = TensorRef::from_array_view((shape, tensor)).map_err(|e| e.to_string())?;
+            let outputs = session
+                .run(ort::inputs![value])
+                .map_err(|e| format!("inference failed at {size}: {e}"))?;
+            let (out_shape, data) = outputs[self.output_index]
+                .try_extract_tensor::<f32>()
+                .map_err(|e| format!("cannot read the output: {e}"))?;
+            let dims: Vec<usize> = out_shape
+                .iter()
+                .map(|&d| usize::try_from(d))
+                .collect::<Result<_, _>>()
+                .map_err(|_| format!("output shape {out_shape:?} has a negative dimension"))?;
+            let layout = layout::resolve(self.layout, &dims, params)?;
+            layout::decode(layout, &dims, data, params)
+        })?;
+        Ok((decoded?, waited))
     }
 }
 
@@ -410,7 +422,7 @@ impl Detector for OnnxDetector {
             multi_label: self.multi_label,
             strides: card.strides.clone(),
         };
-        let candidates = self
+        let (candidates, session_wait) = self
             .model
             .infer(&self.tensor, &params)
             .map_err(inference_err)?;
@@ -426,6 +438,7 @@ impl Detector for OnnxDetector {
             detections,
             elapsed: start.elapsed(),
             preprocess,
+            session_wait,
             gflops: card.gflops_at(self.model.native, size),
             input_size: Some(size),
         })
