@@ -37,7 +37,7 @@ PAPER = str(ROOT / "config" / "mdtc-paper.toml")
 GATE = ["mdtc.motion_gate=2.0", "mdtc.switch_frames=3", "mdtc.max_predict_frames=30"]
 EVIDENCE = ["mdtc.class_evidence=true", "mdtc.evidence_decay=0.9", "mdtc.evidence_thresh=3.0"]
 VARIANTS = [
-    ("(a) best detection >= theta_d", "best_detection", None, []),
+    ("(a) best detection >= theta_d", "best_detection", PAPER, []),
     ("(b) MDTC, paper", "mdtc", PAPER, []),
     ("paper + confirm 3", "mdtc", PAPER, ["mdtc.confirm_frames=3"]),
     ("paper + class veto 0.5", "mdtc", PAPER, ["mdtc.class_veto_iou=0.5"]),
@@ -52,6 +52,15 @@ VARIANTS = [
     ("paper + gate + evidence (thresh 6)", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.evidence_thresh=6.0"]),
     ("paper + gate + evidence + veto", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.class_veto_iou=0.5"]),
     ("(d) default", "mdtc", None, []),
+    # theta_d above the detector's F1 point: boxes between 0.25 and it must pass the motion
+    # association and NCC verification instead of being trusted
+    ("theta_d 0.35 (else default)", "mdtc", None, ["mdtc.det_thresh=0.35"]),
+    ("theta_d 0.40 (else default)", "mdtc", None, ["mdtc.det_thresh=0.4"]),
+    ("theta_d 0.45 (else default)", "mdtc", None, ["mdtc.det_thresh=0.45"]),
+    ("theta_d 0.50 (else default)", "mdtc", None, ["mdtc.det_thresh=0.5"]),
+    # the detector-only baseline at the same operating points (a fair comparison)
+    ("detector-only theta_d 0.35", "best_detection", None, ["mdtc.det_thresh=0.35"]),
+    ("detector-only theta_d 0.45", "best_detection", None, ["mdtc.det_thresh=0.45"]),
 ]
 
 

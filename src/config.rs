@@ -417,9 +417,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_parse_with_paper_values() {
+    fn defaults_parse_with_paper_association_values() {
         let c = Config::defaults();
-        assert_eq!(c.mdtc.det_thresh, 0.25);
         assert_eq!(c.mdtc.sigma_m, 0.3);
         assert_eq!(c.mdtc.sigma_l, 0.01);
         assert_eq!(c.mdtc.ncc_thresh, 0.7);
@@ -446,7 +445,8 @@ mod tests {
         let c = Config::load(Some(&path), &[]).unwrap();
         assert_eq!(c.mdtc.ncc_thresh, 0.5);
         assert_eq!(
-            c.mdtc.det_thresh, 0.25,
+            c.mdtc.det_thresh,
+            Config::defaults().mdtc.det_thresh,
             "untouched keys keep their defaults"
         );
     }
@@ -466,10 +466,10 @@ mod tests {
             d.class_evidence && d.motion_gate > 0.0,
             "the default is not the paper's"
         );
-        assert_eq!(
-            (c.det_thresh, c.sigma_m, c.sigma_l),
-            (d.det_thresh, d.sigma_m, d.sigma_l)
-        );
+        // theta_d is the paper's 0.25; the default raises it so that verification runs
+        assert_eq!(c.det_thresh, 0.25);
+        assert!(d.det_thresh > c.det_thresh);
+        assert_eq!((c.sigma_m, c.sigma_l), (d.sigma_m, d.sigma_l));
     }
 
     #[test]
