@@ -550,8 +550,8 @@ def write_manifest(out: Path, names: list[str], data: Path, sequences: list[Sequ
 
 
 # Reference switches with no key of ours: uavtrack's BoT-SORT has no embedder yet, so it is
-# always without re-identification.
-REFERENCE_ONLY_KEYS = {"botsort": {"with_reid"}}
+# always without re-identification and has no ReID gates.
+REFERENCE_ONLY_KEYS = {"botsort": {"with_reid", "proximity_thresh", "appearance_thresh"}}
 
 
 def our_set_args(tracker: str) -> list[str]:

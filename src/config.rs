@@ -512,10 +512,6 @@ mod tests {
             (c.botsort.track_high_thresh, c.botsort.new_track_thresh),
             (0.6, 0.7)
         );
-        assert_eq!(
-            (c.botsort.proximity_thresh, c.botsort.appearance_thresh),
-            (0.5, 0.25)
-        );
         assert!(c.oada.nsa);
     }
 
@@ -529,7 +525,7 @@ mod tests {
             ),
             ("bytetrack.frame_rate=0", "bytetrack.frame_rate"),
             ("ocsort.delta_t=0", "ocsort.delta_t"),
-            ("botsort.appearance_thresh=2", "botsort.appearance_thresh"),
+            ("botsort.match_thresh=3", "botsort.match_thresh"),
             ("oada.match_thresh=3", "oada.match_thresh"),
             ("sort.max_agee=3", "max_agee"),
         ] {

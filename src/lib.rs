@@ -1,7 +1,7 @@
 //! uavtrack: detect, verify and track drones in thermal-infrared and RGB video.
 //!
-//! One per-stream [`pipeline`] (source -> detector -> tracker -> result) serves the CLI and,
-//! later, the server. Algorithm code is pure; I/O lives in [`source`] and the CLI writers.
+//! One per-stream [`pipeline`] (source -> detector -> tracker -> result) serves the CLI and the
+//! server. Algorithm code is pure; I/O lives in [`source`], the server and the CLI writers.
 
 pub mod cli;
 pub mod config;

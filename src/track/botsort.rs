@@ -5,14 +5,13 @@
 //! Appearance: the reference gates ReID distances by `proximity_thresh` (IoU distance) and
 //! `appearance_thresh` (cosine distance) when an embedder is configured (`with_reid`). No
 //! embedder exists here yet, so association is IoU-only, as the reference without ReID; the two
-//! keys are kept, validated and documented for when one lands.
+//! keys come with the embedder (an unused key would be a setting that silently does nothing).
 
 use serde::{Deserialize, Serialize};
 
 use super::byte::{self, ByteParams, ByteTracker};
 use super::cost::Similarity;
 use super::kalman::BoxModel;
-use super::unit;
 use crate::motion::GmcMethod;
 
 /// `[botsort]` in the config; defaults are the reference's `tools/track.py` arguments.
@@ -30,8 +29,6 @@ pub struct BotSortConfig {
     pub frame_rate: f64,
     pub fuse_score: bool,
     pub gmc_method: GmcMethod,
-    pub proximity_thresh: f64,
-    pub appearance_thresh: f64,
     pub output_unconfirmed: bool,
 }
 
@@ -59,9 +56,7 @@ impl BotSortConfig {
     }
 
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        byte::validate(&self.params(None), self.frame_rate)?;
-        unit("proximity_thresh", self.proximity_thresh)?;
-        unit("appearance_thresh", self.appearance_thresh)
+        byte::validate(&self.params(None), self.frame_rate)
     }
 }
 

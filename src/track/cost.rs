@@ -1,5 +1,5 @@
 //! Association costs shared by the multi-object trackers: IoU-family similarity and distance
-//! matrices, ByteTrack's score fusion and Mahalanobis gating.
+//! matrices and ByteTrack's score fusion.
 //!
 //! Matrices are row-major, one row per track and one column per detection, as
 //! [`super::assign`] takes them.
@@ -106,34 +106,6 @@ pub fn fuse_score(cost: Matrix, scores: &[f32]) -> Matrix {
     cost
 }
 
-/// 0.95 quantile of the chi-square distribution with N degrees of freedom (N = 1..9), the gate
-/// DeepSORT and ByteTrack (`kalman_filter.chi2inv95`) use for squared Mahalanobis distances.
-pub const CHI2INV95: [f64; 10] = [
-    f64::NAN,
-    3.8415,
-    5.9915,
-    7.8147,
-    9.4877,
-    11.070,
-    12.592,
-    14.067,
-    15.507,
-    16.919,
-];
-
-/// Forbids (sets to `+inf`) every pair whose squared Mahalanobis distance `gating[r][c]` is above
-/// the chi-square 95% gate for `dof` degrees of freedom (ByteTrack's `gate_cost_matrix`; 4 for a
-/// full box, 2 for the position only).
-pub fn gate(cost: &mut Matrix, gating: &Matrix, dof: usize) {
-    assert_eq!((cost.rows, cost.cols), (gating.rows, gating.cols));
-    let limit = CHI2INV95[dof];
-    for (c, g) in cost.data.iter_mut().zip(&gating.data) {
-        if *g > limit {
-            *c = f64::INFINITY;
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,21 +174,5 @@ mod tests {
         let fused = fuse_score(cost, &[0.5, 1.0]);
         assert!((fused.get(0, 0) - (1.0 - 0.8 * 0.5)).abs() < 1e-12);
         assert!((fused.get(0, 1) - 0.5).abs() < 1e-12);
-    }
-
-    #[test]
-    fn gate_forbids_far_pairs() {
-        let mut cost = Matrix {
-            rows: 1,
-            cols: 2,
-            data: vec![0.1, 0.2],
-        };
-        let gating = Matrix {
-            rows: 1,
-            cols: 2,
-            data: vec![9.0, 10.0],
-        };
-        gate(&mut cost, &gating, 4);
-        assert_eq!(cost.data, [0.1, f64::INFINITY]);
     }
 }

@@ -243,23 +243,6 @@ impl BoxFilter {
         true
     }
 
-    /// Squared Mahalanobis distance of box `b` from the projected state (ByteTrack's
-    /// `gating_distance`); `only_position` uses the centre alone (2 degrees of freedom).
-    pub fn gating_distance(&self, b: &BBox, only_position: bool) -> f64 {
-        let (mean, cov) = self.project(1.0);
-        let d = Self::measure(self.model, b) - mean;
-        let n = if only_position { 2 } else { 4 };
-        let d = d.rows(0, n).into_owned();
-        let cov = cov.view((0, 0), (n, n)).into_owned();
-        match cov.cholesky() {
-            Some(chol) => {
-                let z = chol.l().solve_lower_triangular(&d).unwrap_or(d);
-                z.norm_squared()
-            }
-            None => f64::INFINITY,
-        }
-    }
-
     /// Sets the size velocities to 0, as ByteTrack (h velocity) and BoT-SORT (w and h
     /// velocities) do before predicting a track that is not being tracked.
     pub fn freeze_size_velocity(&mut self) {
@@ -437,14 +420,8 @@ mod tests {
     }
 
     #[test]
-    fn gating_distance_and_velocity_freeze() {
+    fn velocity_freeze_zeroes_the_size_velocities() {
         let b = BBox::from_xywh(10.0, 20.0, 20.0, 40.0);
-        let kf = BoxFilter::new(BoxModel::Xyah, &b);
-        // Projected variance of x = 16 + 4: a 2 px shift is 4 / 20 away.
-        let d = kf.gating_distance(&BBox::from_xywh(12.0, 20.0, 20.0, 40.0), false);
-        assert!((d - 0.2).abs() < 1e-9, "{d}");
-        let d2 = kf.gating_distance(&BBox::from_xywh(12.0, 20.0, 20.0, 40.0), true);
-        assert!((d2 - 0.2).abs() < 1e-9, "{d2}");
         let mut kf = BoxFilter::new(BoxModel::Xywh, &b);
         kf.mean[6] = 1.0;
         kf.mean[7] = 1.0;

@@ -1,6 +1,6 @@
 //! Trackers: one trait for single-target (MDTC) and multi-object trackers, and the registry that
 //! builds them by name. Shared pieces live beside the algorithms, each in one place: Kalman
-//! filters (`kalman`), assignment (`assign`), association costs and gating (`cost`), the track
+//! filters (`kalman`), assignment (`assign`), association costs (`cost`), the track
 //! lifecycle (`lifecycle`); the BYTE association shared by ByteTrack, BoT-SORT and OADA (`byte`).
 
 pub mod assign;

@@ -31,7 +31,6 @@ pub struct MdtcConfig {
     pub sigma_m: f64,
     pub sigma_l: f64,
     pub ncc_thresh: f64,
-    pub repository_size: usize,
     pub verify_against: VerifyAgainst,
     pub verified_output: VerifiedOutput,
     pub predict_without_candidates: bool,
@@ -97,9 +96,6 @@ impl MdtcConfig {
         }
         if self.candidate_min_score > self.det_thresh {
             return Err(("candidate_min_score", "is above det_thresh".into()));
-        }
-        if self.repository_size == 0 {
-            return Err(("repository_size", "must be at least 1".into()));
         }
         if self.confirm_frames == 0 {
             return Err((

@@ -2,7 +2,9 @@
 //! Association Integration", Electronics 2026).
 //!
 //! Per frame, as the paper: data filter (theta_d) -> Kalman motion association with IoU levels
-//! (sigma_m, sigma_l) -> NCC verification (tau_R) -> explicit absent. Beyond the paper, each
+//! (sigma_m, sigma_l) -> NCC verification (tau_R) -> explicit absent. The paper's "position
+//! repository" serves one purpose, the last reliable box that the Kalman prediction starts from;
+//! here the track's filter holds it. Beyond the paper, each
 //! behind its own key (all off in `config/mdtc-paper.toml`):
 //! - confirmation of new tracks (`confirm_frames`), the class veto, NCC-backed coasting;
 //! - track ownership (`motion_gate`, `switch_frames`): while a track exists, a confident box far
@@ -12,8 +14,6 @@
 
 mod config;
 pub mod evidence;
-
-use std::collections::VecDeque;
 
 pub use self::config::{MdtcConfig, VerifiedOutput, VerifyAgainst};
 use self::evidence::{ClassEvidence, frame_evidence, rival_score};
@@ -112,8 +112,6 @@ pub struct Mdtc {
     track: Option<MotionTrack>,
     tentative: Option<Tentative>,
     challenger: Option<Challenger>,
-    /// Position repository: the latest reliable boxes, bounded by `repository_size`.
-    repository: VecDeque<BBox>,
 }
 
 impl Mdtc {
@@ -126,13 +124,7 @@ impl Mdtc {
             track: None,
             tentative: None,
             challenger: None,
-            repository: VecDeque::new(),
         })
-    }
-
-    /// The latest reliable boxes, oldest first.
-    pub fn repository(&self) -> impl Iterator<Item = &BBox> {
-        self.repository.iter()
     }
 
     /// The current track's class evidence (log-odds), when there is a track.
@@ -183,14 +175,7 @@ impl Mdtc {
         }
     }
 
-    fn remember(&mut self, bbox: BBox) {
-        if self.repository.len() == self.config.repository_size {
-            self.repository.pop_front();
-        }
-        self.repository.push_back(bbox);
-    }
-
-    /// A confirmed detection: update or start the track, refresh appearance and repository.
+    /// A confirmed detection: update or start the track, refresh the appearance reference.
     fn confirm(
         &mut self,
         det: &Detection,
@@ -217,7 +202,6 @@ impl Mdtc {
             }
         }
         self.observe(det, detections);
-        self.remember(det.bbox);
         result(TargetState::Confirmed, det.bbox, det, None)
     }
 
@@ -298,7 +282,6 @@ impl Mdtc {
         track.support = support;
         self.track = Some(track);
         self.tentative = None;
-        self.remember(det.bbox);
         Some(result(TargetState::Confirmed, det.bbox, det, None))
     }
 
@@ -575,10 +558,9 @@ mod tests {
     }
 
     #[test]
-    fn confident_detection_is_confirmed_and_stored() {
+    fn confident_detection_is_confirmed_and_non_targets_are_not_candidates() {
         let mut t = mdtc(&[]);
         warm_up(&mut t);
-        assert_eq!(t.repository().count(), 3);
         // Non-target classes and sub-floor scores are not candidates.
         let r = step(
             &mut t,
@@ -586,14 +568,6 @@ mod tests {
             &[det(26.0, 20.0, 0.9, 1), det(26.0, 20.0, 0.04, 0)],
         );
         assert_eq!(r.state, TargetState::Absent);
-    }
-
-    #[test]
-    fn repository_is_bounded() {
-        let mut t = mdtc(&["mdtc.repository_size=2"]);
-        warm_up(&mut t);
-        let boxes: Vec<_> = t.repository().map(|b| b.x).collect();
-        assert_eq!(boxes, vec![22.0, 24.0]);
     }
 
     #[test]
