@@ -473,6 +473,32 @@ mod tests {
     }
 
     #[test]
+    fn byte_family_sections_reject_unknown_keys_and_name_type_errors() {
+        // The shared keys come from one macro (track::byte::byte_config); each section must
+        // still be strict and name the full key path.
+        for section in ["bytetrack", "botsort", "oada"] {
+            let err = Config::load(None, &[format!("{section}.track_bufer=3")])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("track_bufer"), "{section}: {err}");
+            let err = Config::load(None, &[format!("{section}.track_buffer=\"long\"")])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("{section}.track_buffer")),
+                "{section}: {err}"
+            );
+            let c = Config::load(None, &[format!("{section}.match_thresh=0.5")]).unwrap();
+            let m = match section {
+                "bytetrack" => c.bytetrack.params(None).match_thresh,
+                "botsort" => c.botsort.params(None).match_thresh,
+                _ => c.oada.params(None).match_thresh,
+            };
+            assert_eq!(m, 0.5, "{section}");
+        }
+    }
+
+    #[test]
     fn unknown_keys_are_named() {
         let err = Config::load(None, &["mdtc.det_thresold=0.3".into()])
             .unwrap_err()

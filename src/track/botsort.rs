@@ -7,57 +7,23 @@
 //! embedder exists here yet, so association is IoU-only, as the reference without ReID; the two
 //! keys come with the embedder (an unused key would be a setting that silently does nothing).
 
-use serde::{Deserialize, Serialize};
-
-use super::byte::{self, ByteParams, ByteTracker};
+use super::byte::{ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
 use super::kalman::BoxModel;
 use crate::motion::GmcMethod;
 
-/// `[botsort]` in the config; defaults are the reference's `tools/track.py` arguments.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BotSortConfig {
-    pub track_high_thresh: f32,
-    pub track_low_thresh: f32,
-    pub new_track_thresh: f32,
-    pub match_thresh: f64,
-    pub second_match_thresh: f64,
-    pub unconfirmed_match_thresh: f64,
-    pub duplicate_iou_dist: f64,
-    pub track_buffer: u32,
-    pub frame_rate: f64,
-    pub fuse_score: bool,
-    pub gmc_method: GmcMethod,
-    pub output_unconfirmed: bool,
-}
-
-impl BotSortConfig {
-    /// The association parameters for a stream of `frame_rate` (the config's when `None`).
-    pub fn params(&self, frame_rate: Option<f64>) -> ByteParams {
-        ByteParams {
-            track_high_thresh: self.track_high_thresh,
-            track_low_thresh: self.track_low_thresh,
-            new_track_thresh: self.new_track_thresh,
-            match_thresh: self.match_thresh,
-            second_match_thresh: self.second_match_thresh,
-            unconfirmed_match_thresh: self.unconfirmed_match_thresh,
-            duplicate_iou_dist: self.duplicate_iou_dist,
-            max_time_lost: byte::buffer_size(
-                frame_rate.unwrap_or(self.frame_rate),
-                self.track_buffer,
-            ),
-            fuse_score: self.fuse_score,
-            similarity: Similarity::Iou,
-            model: BoxModel::Xywh,
-            nsa: false,
-            output_unconfirmed: self.output_unconfirmed,
-        }
+byte_config! {
+    /// `[botsort]` in the config; defaults are the reference's `tools/track.py` arguments.
+    pub struct BotSortConfig {
+        pub gmc_method: GmcMethod,
+        pub output_unconfirmed: bool,
     }
-
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        byte::validate(&self.params(None), self.frame_rate)
-    }
+    variant(|c| ByteVariant {
+        similarity: Similarity::Iou,
+        model: BoxModel::Xywh,
+        nsa: false,
+        output_unconfirmed: c.output_unconfirmed,
+    })
 }
 
 /// BoT-SORT for one stream of `frame_rate` fps (the config's `frame_rate` when unknown). Its

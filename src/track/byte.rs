@@ -50,6 +50,78 @@ pub struct ByteParams {
     pub output_unconfirmed: bool,
 }
 
+/// What a BYTE tracker sets beyond the keys all three share.
+#[derive(Debug, Clone, Copy)]
+pub struct ByteVariant {
+    pub similarity: Similarity,
+    pub model: BoxModel,
+    pub nsa: bool,
+    pub output_unconfirmed: bool,
+}
+
+/// Declares a BYTE tracker's config section: the ten keys ByteTrack, BoT-SORT and OADA share
+/// (Ultralytics/reference names), then the tracker's own fields. Written out as plain fields,
+/// not `#[serde(flatten)]`, which would disable `deny_unknown_fields` and lose the key path in
+/// type errors. Generates `params` (given the tracker's [`ByteVariant`]) and `validate`.
+macro_rules! byte_config {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $($(#[$fmeta:meta])* pub $field:ident: $ty:ty,)*
+        }
+        variant(|$this:ident| $variant:expr)
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            pub track_high_thresh: f32,
+            pub track_low_thresh: f32,
+            pub new_track_thresh: f32,
+            pub match_thresh: f64,
+            pub second_match_thresh: f64,
+            pub unconfirmed_match_thresh: f64,
+            pub duplicate_iou_dist: f64,
+            pub track_buffer: u32,
+            pub frame_rate: f64,
+            pub fuse_score: bool,
+            $($(#[$fmeta])* pub $field: $ty,)*
+        }
+
+        impl $name {
+            /// The association parameters for a stream of `frame_rate` (the config's when
+            /// `None`).
+            pub fn params(&self, frame_rate: Option<f64>) -> $crate::track::byte::ByteParams {
+                let $this = self;
+                let v: $crate::track::byte::ByteVariant = $variant;
+                $crate::track::byte::ByteParams {
+                    track_high_thresh: self.track_high_thresh,
+                    track_low_thresh: self.track_low_thresh,
+                    new_track_thresh: self.new_track_thresh,
+                    match_thresh: self.match_thresh,
+                    second_match_thresh: self.second_match_thresh,
+                    unconfirmed_match_thresh: self.unconfirmed_match_thresh,
+                    duplicate_iou_dist: self.duplicate_iou_dist,
+                    max_time_lost: $crate::track::byte::buffer_size(
+                        frame_rate.unwrap_or(self.frame_rate),
+                        self.track_buffer,
+                    ),
+                    fuse_score: self.fuse_score,
+                    similarity: v.similarity,
+                    model: v.model,
+                    nsa: v.nsa,
+                    output_unconfirmed: v.output_unconfirmed,
+                }
+            }
+
+            pub fn validate(&self) -> Result<(), (&'static str, String)> {
+                $crate::track::byte::validate(&self.params(None), self.frame_rate)
+            }
+        }
+    };
+}
+pub(crate) use byte_config;
+
 /// Checks the ranges shared by the BYTE trackers' config sections; the error names the key.
 pub fn validate(p: &ByteParams, frame_rate: f64) -> Result<(), (&'static str, String)> {
     unit("track_high_thresh", p.track_high_thresh as f64)?;

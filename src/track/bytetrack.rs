@@ -1,55 +1,20 @@
 //! ByteTrack (Zhang et al., ECCV 2022), reference `ifzhang/ByteTrack` `BYTETracker`: BYTE
 //! association (see [`super::byte`]) with the xyah Kalman filter and IoU costs.
 
-use serde::{Deserialize, Serialize};
-
-use super::byte::{self, ByteParams, ByteTracker};
+use super::byte::{ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
 use super::kalman::BoxModel;
 
-/// `[bytetrack]` in the config; defaults are the reference's (`track_thresh` 0.5, new tracks at
-/// `track_thresh + 0.1`, low 0.1, `match_thresh` 0.8, `track_buffer` 30, score fusion on).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ByteTrackConfig {
-    pub track_high_thresh: f32,
-    pub track_low_thresh: f32,
-    pub new_track_thresh: f32,
-    pub match_thresh: f64,
-    pub second_match_thresh: f64,
-    pub unconfirmed_match_thresh: f64,
-    pub duplicate_iou_dist: f64,
-    pub track_buffer: u32,
-    pub frame_rate: f64,
-    pub fuse_score: bool,
-}
-
-impl ByteTrackConfig {
-    /// The association parameters for a stream of `frame_rate` (the config's when `None`).
-    pub fn params(&self, frame_rate: Option<f64>) -> ByteParams {
-        ByteParams {
-            track_high_thresh: self.track_high_thresh,
-            track_low_thresh: self.track_low_thresh,
-            new_track_thresh: self.new_track_thresh,
-            match_thresh: self.match_thresh,
-            second_match_thresh: self.second_match_thresh,
-            unconfirmed_match_thresh: self.unconfirmed_match_thresh,
-            duplicate_iou_dist: self.duplicate_iou_dist,
-            max_time_lost: byte::buffer_size(
-                frame_rate.unwrap_or(self.frame_rate),
-                self.track_buffer,
-            ),
-            fuse_score: self.fuse_score,
-            similarity: Similarity::Iou,
-            model: BoxModel::Xyah,
-            nsa: false,
-            output_unconfirmed: false,
-        }
-    }
-
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        byte::validate(&self.params(None), self.frame_rate)
-    }
+byte_config! {
+    /// `[bytetrack]` in the config; defaults are the reference's (`track_thresh` 0.5, new tracks
+    /// at `track_thresh + 0.1`, low 0.1, `match_thresh` 0.8, `track_buffer` 30, score fusion on).
+    pub struct ByteTrackConfig {}
+    variant(|_c| ByteVariant {
+        similarity: Similarity::Iou,
+        model: BoxModel::Xyah,
+        nsa: false,
+        output_unconfirmed: false,
+    })
 }
 
 /// ByteTrack for one stream of `frame_rate` fps (the config's `frame_rate` when unknown).
@@ -80,7 +45,7 @@ mod tests {
         assert_eq!(c.params(None).max_time_lost, 30);
         assert_eq!(c.params(Some(14.0)).max_time_lost, 14);
         assert_eq!(c.params(Some(60.0)).max_time_lost, 60);
-        assert_eq!(byte::buffer_size(25.0, 30), 25);
+        assert_eq!(crate::track::byte::buffer_size(25.0, 30), 25);
     }
 
     #[test]

@@ -7,56 +7,22 @@
 //! GLOA publishes no reference code or thresholds that we could check, so the thresholds default
 //! to ByteTrack's (and are documented as such in `config/default.toml`).
 
-use serde::{Deserialize, Serialize};
-
-use super::byte::{self, ByteParams, ByteTracker};
+use super::byte::{ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
 use super::kalman::BoxModel;
 
-/// `[oada]` in the config.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OadaConfig {
-    pub track_high_thresh: f32,
-    pub track_low_thresh: f32,
-    pub new_track_thresh: f32,
-    pub match_thresh: f64,
-    pub second_match_thresh: f64,
-    pub unconfirmed_match_thresh: f64,
-    pub duplicate_iou_dist: f64,
-    pub track_buffer: u32,
-    pub frame_rate: f64,
-    pub fuse_score: bool,
-    pub asso_func: Similarity,
-    pub nsa: bool,
-}
-
-impl OadaConfig {
-    /// The association parameters for a stream of `frame_rate` (the config's when `None`).
-    pub fn params(&self, frame_rate: Option<f64>) -> ByteParams {
-        ByteParams {
-            track_high_thresh: self.track_high_thresh,
-            track_low_thresh: self.track_low_thresh,
-            new_track_thresh: self.new_track_thresh,
-            match_thresh: self.match_thresh,
-            second_match_thresh: self.second_match_thresh,
-            unconfirmed_match_thresh: self.unconfirmed_match_thresh,
-            duplicate_iou_dist: self.duplicate_iou_dist,
-            max_time_lost: byte::buffer_size(
-                frame_rate.unwrap_or(self.frame_rate),
-                self.track_buffer,
-            ),
-            fuse_score: self.fuse_score,
-            similarity: self.asso_func,
-            model: BoxModel::Xyah,
-            nsa: self.nsa,
-            output_unconfirmed: false,
-        }
+byte_config! {
+    /// `[oada]` in the config.
+    pub struct OadaConfig {
+        pub asso_func: Similarity,
+        pub nsa: bool,
     }
-
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        byte::validate(&self.params(None), self.frame_rate)
-    }
+    variant(|c| ByteVariant {
+        similarity: c.asso_func,
+        model: BoxModel::Xyah,
+        nsa: c.nsa,
+        output_unconfirmed: false,
+    })
 }
 
 /// OADA for one stream of `frame_rate` fps (the config's `frame_rate` when unknown).
