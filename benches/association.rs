@@ -59,7 +59,8 @@ fn bench_updates(c: &mut Criterion) {
             let frames = scene(n);
             group.throughput(Throughput::Elements(n as u64));
             group.bench_with_input(BenchmarkId::from_parameter(n), &frames, |b, frames| {
-                let mut t = track::build(tracker, &config, &names).expect("known tracker");
+                let mut t =
+                    track::build(tracker, &config.trackers(), &names).expect("known tracker");
                 for dets in frames {
                     t.update(&ctx, dets);
                 }

@@ -35,6 +35,17 @@ pub struct Config {
     pub server: ServerConfig,
 }
 
+/// The tracker sections of a [`Config`], borrowed.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackerConfigs<'a> {
+    pub mdtc: &'a MdtcConfig,
+    pub sort: &'a SortConfig,
+    pub bytetrack: &'a ByteTrackConfig,
+    pub ocsort: &'a OcSortConfig,
+    pub botsort: &'a BotSortConfig,
+    pub oada: &'a OadaConfig,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PipelineConfig {
@@ -323,20 +334,32 @@ impl Config {
             r.map_err(|(key, message)| ConfigError::Invalid {
                 path: format!("{name}.{key}"),
                 message,
-            })?;
-            self.server
-                .validate()
-                .map_err(|(key, message)| ConfigError::Invalid {
-                    path: format!("server.{key}"),
-                    message,
-                })
+            })
         };
+        self.server
+            .validate()
+            .map_err(|(key, message)| ConfigError::Invalid {
+                path: format!("server.{key}"),
+                message,
+            })?;
         section("mdtc", self.mdtc.validate())?;
         section("sort", self.sort.validate())?;
         section("bytetrack", self.bytetrack.validate())?;
         section("ocsort", self.ocsort.validate())?;
         section("botsort", self.botsort.validate())?;
         section("oada", self.oada.validate())
+    }
+
+    /// The trackers' own sections: all that [`crate::track::build`] reads.
+    pub fn trackers(&self) -> TrackerConfigs<'_> {
+        TrackerConfigs {
+            mdtc: &self.mdtc,
+            sort: &self.sort,
+            bytetrack: &self.bytetrack,
+            ocsort: &self.ocsort,
+            botsort: &self.botsort,
+            oada: &self.oada,
+        }
     }
 
     /// The configured detector input size; `None` = the model's native size.

@@ -171,7 +171,12 @@ fn track_sequence(
     let stream = StreamInfo {
         frame_rate: frames.info().fps,
     };
-    let tracker = track::build_for_stream(tracker_name, config, detector.class_names(), &stream)?;
+    let tracker = track::build_for_stream(
+        tracker_name,
+        &config.trackers(),
+        detector.class_names(),
+        &stream,
+    )?;
     if tracker.needs_pixels() && !frames.has_pixels() {
         bail!(
             "tracker `{tracker_name}` needs pixels, but {} has no images (a detections-only \
@@ -181,7 +186,7 @@ fn track_sequence(
         );
     }
     let stage = DetectStage::from_config(detector, config).with_stills(frames.info().stills);
-    let motion = track::motion_for(tracker_name, config)?;
+    let motion = track::motion_for(tracker_name, &config.trackers())?;
     let mut pipeline = Pipeline::new(stage, motion, tracker);
     let bar = progress_bar(frames.info().frames, &seq.name);
     let mut collected = Collected::None;

@@ -570,9 +570,9 @@ fn build_pipeline(spec: &StreamSpec, app: &App) -> Result<(Pipeline, Vec<String>
     let stream = track::StreamInfo {
         frame_rate: spec.source.as_ref().and_then(|s| s.fps),
     };
-    let tracker = track::build_for_stream(&spec.tracker, &spec.config, &names, &stream)
+    let tracker = track::build_for_stream(&spec.tracker, &spec.config.trackers(), &names, &stream)
         .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
-    let motion = track::motion_for(&spec.tracker, &spec.config)
+    let motion = track::motion_for(&spec.tracker, &spec.config.trackers())
         .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
     let limited = LimitedDetector {
         inner: det,

@@ -21,7 +21,7 @@ pub use lifecycle::{EndReason, EndedTrack, MultiOutput, Track, TrackState};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::config::Config;
+use crate::config::TrackerConfigs;
 use crate::core::{BBox, ClassId, Detection, Frame, FrameMeta};
 use crate::motion::{Affine, GmcMethod, MotionCompensator};
 
@@ -151,7 +151,8 @@ pub struct StreamInfo {
     pub frame_rate: Option<f64>,
 }
 
-type BuildFn = fn(&Config, &[String], &StreamInfo) -> Result<Box<dyn Tracker>, TrackerError>;
+type BuildFn =
+    fn(&TrackerConfigs<'_>, &[String], &StreamInfo) -> Result<Box<dyn Tracker>, TrackerError>;
 
 /// One tracker the CLI and the server can build by name.
 pub struct TrackerEntry {
@@ -163,10 +164,10 @@ pub struct TrackerEntry {
     pub needs_pixels: bool,
     build: BuildFn,
     /// The camera-motion compensation the pipeline runs for it (its config's `gmc_method`).
-    motion: fn(&Config) -> GmcMethod,
+    motion: fn(&TrackerConfigs<'_>) -> GmcMethod,
 }
 
-fn no_motion(_: &Config) -> GmcMethod {
+fn no_motion(_: &TrackerConfigs<'_>) -> GmcMethod {
     GmcMethod::None
 }
 
@@ -184,11 +185,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         name: "best_detection",
         single_target: true,
         needs_pixels: false,
-        build: |c, names, _| {
-            Ok(Box::new(best_detection::BestDetection::new(
-                &c.mdtc, names,
-            )?))
-        },
+        build: |c, names, _| Ok(Box::new(best_detection::BestDetection::new(c.mdtc, names)?)),
         motion: no_motion,
     },
     TrackerEntry {
@@ -202,7 +199,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         name: "bytetrack",
         single_target: false,
         needs_pixels: false,
-        build: |c, _, s| Ok(Box::new(bytetrack::new(&c.bytetrack, s.frame_rate))),
+        build: |c, _, s| Ok(Box::new(bytetrack::new(c.bytetrack, s.frame_rate))),
         motion: no_motion,
     },
     TrackerEntry {
@@ -216,14 +213,14 @@ pub const REGISTRY: &[TrackerEntry] = &[
         name: "botsort",
         single_target: false,
         needs_pixels: false,
-        build: |c, _, s| Ok(Box::new(botsort::new(&c.botsort, s.frame_rate))),
+        build: |c, _, s| Ok(Box::new(botsort::new(c.botsort, s.frame_rate))),
         motion: |c| c.botsort.gmc_method,
     },
     TrackerEntry {
         name: "oada",
         single_target: false,
         needs_pixels: false,
-        build: |c, _, s| Ok(Box::new(oada::new(&c.oada, s.frame_rate))),
+        build: |c, _, s| Ok(Box::new(oada::new(c.oada, s.frame_rate))),
         motion: no_motion,
     },
 ];
@@ -237,7 +234,10 @@ pub fn entry(name: &str) -> Result<&'static TrackerEntry, TrackerError> {
 }
 
 /// The camera-motion compensator the pipeline runs for the tracker `name` (per its config).
-pub fn motion_for(name: &str, config: &Config) -> Result<Box<dyn MotionCompensator>, TrackerError> {
+pub fn motion_for(
+    name: &str,
+    config: &TrackerConfigs<'_>,
+) -> Result<Box<dyn MotionCompensator>, TrackerError> {
     Ok(crate::motion::build((entry(name)?.motion)(config)))
 }
 
@@ -259,7 +259,7 @@ pub fn motion_only() -> String {
 /// Builds the tracker `name` for one stream of unknown frame rate; see [`build_for_stream`].
 pub fn build(
     name: &str,
-    config: &Config,
+    config: &TrackerConfigs<'_>,
     class_names: &[String],
 ) -> Result<Box<dyn Tracker>, TrackerError> {
     build_for_stream(name, config, class_names, &StreamInfo::default())
@@ -270,7 +270,7 @@ pub fn build(
 /// (ByteTrack-family buffers scale with it).
 pub fn build_for_stream(
     name: &str,
-    config: &Config,
+    config: &TrackerConfigs<'_>,
     class_names: &[String],
     stream: &StreamInfo,
 ) -> Result<Box<dyn Tracker>, TrackerError> {
@@ -283,7 +283,8 @@ mod tests {
 
     #[test]
     fn the_registry_builds_every_tracker_it_names() {
-        let config = Config::defaults();
+        let defaults = crate::config::Config::defaults();
+        let config = defaults.trackers();
         let classes = ["drone".to_string(), "bird".to_string()];
         let mut seen = Vec::new();
         for e in REGISTRY {

@@ -420,7 +420,7 @@ pub(crate) mod tests {
         ];
         for entry in crate::track::REGISTRY.iter().filter(|e| !e.single_target) {
             let name = entry.name;
-            let mut t = crate::track::build(name, &config, &["x".into()]).unwrap();
+            let mut t = crate::track::build(name, &config.trackers(), &["x".into()]).unwrap();
             for _ in 0..3 {
                 let TrackerOutput::Multi(out) = t.update(&ctx, &bad) else {
                     panic!("multi-object output")
