@@ -7,6 +7,8 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo fmt --check
 cargo clippy --all-targets --locked -- -D warnings
+# The bare library (and CLI) without the service and ONNX Runtime: no axum, tokio, reqwest, ort.
+cargo clippy --no-default-features --locked -- -D warnings
 cargo test --locked
 # The training code's fast tests (numpy only; the training itself never runs in CI).
 [ -x .venv-pytest/bin/pytest ] || {

@@ -8,7 +8,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::server::config::ServerConfig;
+pub mod server;
+
+use self::server::ServerConfig;
 use crate::track::botsort::BotSortConfig;
 use crate::track::bytetrack::ByteTrackConfig;
 use crate::track::mdtc::MdtcConfig;

@@ -10,6 +10,7 @@ pub mod detect;
 pub mod eval;
 pub mod motion;
 pub mod pipeline;
+#[cfg(feature = "server")]
 pub mod server;
 pub mod source;
 pub mod track;

@@ -3,7 +3,9 @@
 pub mod demo;
 pub mod detect;
 pub mod eval;
+#[cfg(feature = "server")]
 pub mod replay;
+#[cfg(feature = "server")]
 pub mod serve;
 pub mod simulate;
 pub mod track;
@@ -38,8 +40,10 @@ pub enum Command {
     /// Run the whole pipeline on a generated clip and score it.
     Demo(demo::DemoArgs),
     /// Run the HTTP/WebSocket service (ingest, live events, metrics, web page).
+    #[cfg(feature = "server")]
     Serve(serve::ServeArgs),
     /// Push a video or image folder to a running service at its native frame rate.
+    #[cfg(feature = "server")]
     Replay(replay::ReplayArgs),
 }
 
@@ -68,7 +72,9 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Eval(args) => eval::run(args),
         Command::SimulateDetections(args) => simulate::run(&args),
         Command::Demo(args) => demo::run(&args),
+        #[cfg(feature = "server")]
         Command::Serve(args) => serve::run(&args),
+        #[cfg(feature = "server")]
         Command::Replay(args) => replay::run(&args),
     }
 }

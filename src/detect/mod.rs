@@ -1,5 +1,6 @@
 //! Detectors: the trait every detector implements and the registry that builds one from a spec.
 
+#[cfg(feature = "onnx")]
 pub mod onnx;
 pub mod replay;
 pub mod simulated;
@@ -94,7 +95,7 @@ pub enum DetectorSpec {
     /// `replay:DIR` — detections read from `DIR/NAME.txt` or `DIR/NAME/det/det.txt`.
     Replay(std::path::PathBuf),
     /// An ONNX model: `path/NAME.onnx`, `onnx:PATH`, or a bare `NAME` looked up in the models
-    /// folders (see [`onnx::resolve_model`]).
+    /// folders (see `onnx::resolve_model`).
     Onnx(String),
 }
 
@@ -137,6 +138,12 @@ pub fn build(
             sequence,
             config.detector.replay_class_names.clone(),
         )?)),
+        #[cfg(feature = "onnx")]
         DetectorSpec::Onnx(model) => Ok(Box::new(onnx::OnnxDetector::open(model, &config.onnx)?)),
+        #[cfg(not(feature = "onnx"))]
+        DetectorSpec::Onnx(_) => Err(DetectError::Runtime(
+            "this build has no ONNX detector (built without the `onnx` feature); use replay:DIR"
+                .into(),
+        )),
     }
 }

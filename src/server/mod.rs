@@ -7,7 +7,7 @@
 //! [`sources`] (server-side ffmpeg pulls), [`auth`], [`metrics`], [`web`].
 
 pub mod auth;
-pub mod config;
+pub use crate::config::server as config;
 pub mod decode;
 pub mod error;
 pub mod events;
