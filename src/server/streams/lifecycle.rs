@@ -1,0 +1,122 @@
+//! Creating, listing and deleting streams.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize};
+use std::sync::{Arc, Mutex};
+
+use axum::http::StatusCode;
+use serde_json::Value;
+use tokio::sync::{Notify, watch};
+
+use super::pipeline::build_pipeline;
+use super::spec::parse_spec;
+use super::worker::run_worker;
+use super::{IngestState, Stream, now_unix};
+use crate::server::App;
+use crate::server::error::ApiError;
+use crate::server::events::{EventLog, EventState};
+
+/// Creates a stream: builds its pipeline, registers it and starts its worker (and source).
+pub async fn create(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, ApiError> {
+    let spec = parse_spec(app, body)?;
+    let (pipeline, names) = {
+        let (app2, spec2) = (app.clone(), spec.clone());
+        tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2))
+            .await
+            .map_err(|e| {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
+            })??
+    };
+    let limits = &app.config.server.limits;
+    let stream = Arc::new(Stream {
+        created_at: now_unix(),
+        queue: Mutex::new(VecDeque::new()),
+        queued: Notify::new(),
+        space: Notify::new(),
+        depth: limits.queue_depth,
+        decoding: AtomicUsize::new(0),
+        closed: AtomicBool::new(false),
+        busy: AtomicBool::new(false),
+        idle: Notify::new(),
+        ingest: Mutex::new(IngestState::default()),
+        events: EventLog::new(
+            &spec.id,
+            app.config.server.replay_buffer,
+            app.config.server.subscriber_buffer,
+            app.global.clone(),
+        ),
+        source_status: Mutex::new(None),
+        latest: Mutex::new(None),
+        last_frame_id: AtomicU64::new(u64::MAX),
+        target_present: Mutex::new(None),
+        failed: Mutex::new(None),
+        subscribers: AtomicUsize::new(0),
+        ended: watch::channel(false).0,
+        fps: Mutex::new(VecDeque::new()),
+        spec,
+    });
+    {
+        let mut streams = app.streams.write().expect("streams lock");
+        if app.phase() != crate::server::Phase::Running {
+            return Err(ApiError::unavailable("the service is shutting down"));
+        }
+        if streams.contains_key(stream.id()) {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                "stream_exists",
+                format!("stream `{}` exists already", stream.id()),
+            ));
+        }
+        if streams.len() >= limits.streams {
+            return Err(ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "too_many_streams",
+                format!(
+                    "{} streams exist (server.limits.streams); delete one first",
+                    streams.len()
+                ),
+            ));
+        }
+        app.metrics.add_stream(stream.id());
+        streams.insert(stream.id().to_string(), stream.clone());
+        app.metrics.streams.set(streams.len() as i64);
+    }
+    tokio::spawn(run_worker(
+        app.clone(),
+        stream.clone(),
+        pipeline,
+        EventState::new(names),
+    ));
+    if stream.spec.source.is_some() {
+        tokio::spawn(crate::server::sources::run(app.clone(), stream.clone()));
+    }
+    tracing::info!(stream = stream.id(), "stream created");
+    Ok(stream)
+}
+
+/// Deletes a stream: no new frames, the queued ones finish, its tracks end, subscribers are closed.
+pub async fn delete(app: &Arc<App>, id: &str) -> Result<(), ApiError> {
+    let stream = app
+        .streams
+        .write()
+        .expect("streams lock")
+        .remove(id)
+        .ok_or_else(|| ApiError::unknown_stream(id))?;
+    app.metrics
+        .streams
+        .set(app.streams.read().expect("streams lock").len() as i64);
+    stream.close();
+    // The worker publishes the end messages and sets `ended` once the queue has drained.
+    let mut ended = stream.ended.subscribe();
+    let _ = ended.wait_for(|e| *e).await;
+    app.metrics.remove_stream(id);
+    tracing::info!(stream = id, "stream deleted");
+    Ok(())
+}
+
+/// Streams sorted by id.
+pub fn list(app: &App) -> Vec<Arc<Stream>> {
+    let streams: std::sync::RwLockReadGuard<'_, BTreeMap<String, Arc<Stream>>> =
+        app.streams.read().expect("streams lock");
+    streams.values().cloned().collect()
+}

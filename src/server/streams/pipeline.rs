@@ -1,0 +1,85 @@
+//! Building a stream's pipeline from its definition, with the per-frame detection limit.
+
+use std::str::FromStr;
+
+use super::StreamSpec;
+use crate::core::{Detection, FrameWindow, InputSize};
+use crate::detect::{self, DetectError, Detector, DetectorOutput, DetectorSpec};
+use crate::pipeline::{DetectStage, Pipeline};
+use crate::server::App;
+use crate::server::error::ApiError;
+use crate::track;
+
+/// Keeps at most `max` detections (highest scores): the `server.limits.detections_per_frame`
+/// limit, applied before the tracker sees them.
+struct LimitedDetector {
+    inner: Box<dyn Detector>,
+    max: usize,
+    truncated: prometheus::IntCounter,
+}
+
+impl Detector for LimitedDetector {
+    fn class_names(&self) -> &[String] {
+        self.inner.class_names()
+    }
+
+    fn native_size(&self) -> Option<InputSize> {
+        self.inner.native_size()
+    }
+
+    fn history(&self) -> usize {
+        self.inner.history()
+    }
+
+    fn detect(
+        &mut self,
+        window: FrameWindow<'_>,
+        input_size: Option<InputSize>,
+    ) -> Result<DetectorOutput, DetectError> {
+        let mut out = self.inner.detect(window, input_size)?;
+        if out.detections.len() > self.max {
+            let extra = out.detections.len() - self.max;
+            out.detections
+                .sort_by(|a: &Detection, b: &Detection| b.score.total_cmp(&a.score));
+            out.detections.truncate(self.max);
+            self.truncated.inc_by(extra as u64);
+        }
+        Ok(out)
+    }
+}
+
+/// Builds a stream's pipeline (on a blocking thread: detectors read files or load models).
+pub(super) fn build_pipeline(
+    spec: &StreamSpec,
+    app: &App,
+) -> Result<(Pipeline, Vec<String>), ApiError> {
+    let parsed = DetectorSpec::from_str(&spec.detector)
+        .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
+    let det = detect::build(&parsed, &spec.name, &spec.config)
+        .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
+    let names = det.class_names().to_vec();
+    // As the CLI does: ByteTrack-family buffers follow the source's declared frame rate.
+    let stream = track::StreamInfo {
+        frame_rate: spec.source.as_ref().and_then(|s| s.fps),
+    };
+    let tracker = track::build_for_stream(&spec.tracker, &spec.config.trackers(), &names, &stream)
+        .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
+    let motion = track::motion_for(&spec.tracker, &spec.config.trackers())
+        .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
+    let limited = LimitedDetector {
+        inner: det,
+        max: spec.config.server.limits.detections_per_frame,
+        truncated: app
+            .metrics
+            .detections_truncated
+            .with_label_values(&[spec.id.as_str()]),
+    };
+    Ok((
+        Pipeline::new(
+            DetectStage::from_config(Box::new(limited), &spec.config),
+            motion,
+            tracker,
+        ),
+        names,
+    ))
+}

@@ -1,0 +1,218 @@
+//! The per-stream worker loop.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use axum::http::StatusCode;
+use serde_json::{Map, json};
+
+use super::pipeline::build_pipeline;
+use super::{Job, Stream, now_unix};
+use crate::pipeline::Pipeline;
+use crate::server::App;
+use crate::server::error::ApiError;
+use crate::server::events::EventState;
+
+/// The per-stream worker: frames in order, each on a pooled worker; then the stream's end.
+pub(super) async fn run_worker(
+    app: Arc<App>,
+    stream: Arc<Stream>,
+    pipeline: Pipeline,
+    mut conv: EventState,
+) {
+    let id = stream.id().to_string();
+    let mut pipeline = Some(pipeline);
+    while let Some(job) = stream.pop().await {
+        app.metrics
+            .queue_depth
+            .with_label_values(&[&id])
+            .set(stream.queue_len() as i64);
+        let Ok(permit) = app.pool.clone().acquire_owned().await else {
+            break;
+        };
+        // Receipt to worker start, less the decode (which happens before the frame is queued).
+        let queued = job.received.elapsed().saturating_sub(job.decode);
+        app.metrics.workers_busy.inc();
+        let Job {
+            frame,
+            frame_id,
+            received,
+            decode,
+            done,
+        } = job;
+        let frame = Arc::new(frame);
+        let p = pipeline.take();
+        let f2 = frame.clone();
+        let joined = tokio::task::spawn_blocking(move || {
+            let mut p = p?;
+            let r = p.process(&f2);
+            Some((p, r))
+        })
+        .await;
+        app.metrics.workers_busy.dec();
+        drop(permit);
+        let outcome = match joined {
+            Ok(Some((p, Ok(result)))) => {
+                pipeline = Some(p);
+                let t0 = Instant::now();
+                let conv_out = conv.convert(&result.output);
+                *stream.target_present.lock().expect("target lock") =
+                    Some(conv_out.active_tracks > 0);
+                for (kind, body) in conv_out.transitions {
+                    let mut body = body;
+                    body.insert("frame_id".into(), frame_id.into());
+                    body.insert("timestamp".into(), json!(frame.timestamp));
+                    app.publish(&stream, kind, body);
+                }
+                let now = Instant::now();
+                let fps = stream.fps_tick(now);
+                // The size the detector used; a detector that does not resize (replay) sees the
+                // frame as it is.
+                let (iw, ih) = result
+                    .input_size
+                    .map_or((i64::from(frame.width()), i64::from(frame.height())), |s| {
+                        (i64::from(s.width), i64::from(s.height))
+                    });
+                let m = &app.metrics;
+                if let Some(g) = result.gflops {
+                    m.detector_gflops.with_label_values(&[&id]).inc_by(g);
+                }
+                m.detector_input_pixels
+                    .with_label_values(&[&id, "width"])
+                    .set(iw);
+                m.detector_input_pixels
+                    .with_label_values(&[&id, "height"])
+                    .set(ih);
+                m.active_tracks
+                    .with_label_values(&[&id])
+                    .set(conv_out.active_tracks as i64);
+                m.stream_fps.with_label_values(&[&id]).set(fps);
+                let total = received.elapsed();
+                let ms = |d: Duration| (d.as_secs_f64() * 1e6).round() / 1000.0;
+                let mut body = Map::new();
+                body.insert("frame_id".into(), frame_id.into());
+                body.insert("timestamp".into(), json!(frame.timestamp));
+                body.insert(
+                    "server_time".into(),
+                    json!((now_unix() * 1000.0).round() / 1000.0),
+                );
+                body.insert("width".into(), frame.width().into());
+                body.insert("height".into(), frame.height().into());
+                let mut fields = conv_out.fields;
+                body.append(&mut fields);
+                body.insert("detections".into(), result.detections.into());
+                body.insert("input_size".into(), json!([iw, ih]));
+                body.insert(
+                    "latency_ms".into(),
+                    json!({
+                        "queue": ms(queued),
+                        "decode": ms(decode),
+                        "resize": ms(result.resize_time),
+                        "session_wait": ms(result.session_wait),
+                        "detect": ms(result.detect_time),
+                        "track": ms(result.track_time),
+                        "total": ms(total),
+                    }),
+                );
+                body.insert("fps".into(), json!((fps * 100.0).round() / 100.0));
+                let msg = app.publish(&stream, "frame", body);
+                let events_time = t0.elapsed();
+                for (stage, d) in [
+                    ("queue", queued),
+                    ("decode", decode),
+                    ("resize", result.resize_time),
+                    ("session_wait", result.session_wait),
+                    ("detect", result.detect_time),
+                    ("track", result.track_time),
+                    ("events", events_time),
+                    ("total", received.elapsed()),
+                ] {
+                    m.stage_seconds
+                        .with_label_values(&[stage])
+                        .observe(d.as_secs_f64());
+                }
+                m.frames_processed.with_label_values(&[&id]).inc();
+                stream.last_frame_id.store(frame_id, Ordering::SeqCst);
+                *stream.latest.lock().expect("latest lock") = Some(frame);
+                Ok(msg)
+            }
+            Ok(Some((p, Err(e)))) => {
+                pipeline = Some(p);
+                app.metrics.dropped(&id, "pipeline_error", 1);
+                let err = ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "pipeline_error",
+                    e.to_string(),
+                );
+                let mut body = Map::new();
+                body.insert("frame_id".into(), frame_id.into());
+                body.insert("error".into(), err.json());
+                app.publish(&stream, "error", body);
+                Err(err)
+            }
+            Ok(None) => {
+                // No pipeline: an earlier rebuild failed and the stream is marked failed (frames
+                // queued before that are answered, not retried).
+                app.metrics.dropped(&id, "pipeline_error", 1);
+                Err(stream.failed_error().unwrap_or_else(|| {
+                    ApiError::new(
+                        StatusCode::SERVICE_UNAVAILABLE,
+                        "stream_failed",
+                        "the stream has no pipeline",
+                    )
+                }))
+            }
+            Err(_) => {
+                // The detector or tracker panicked: this frame is lost (counted); the pipeline is
+                // rebuilt from the stream's definition so the stream keeps working.
+                app.metrics.dropped(&id, "pipeline_error", 1);
+                let err = ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "pipeline_panic",
+                    "the pipeline failed on this frame and was restarted (tracks restart too)",
+                );
+                let mut body = Map::new();
+                body.insert("frame_id".into(), frame_id.into());
+                body.insert("error".into(), err.json());
+                app.publish(&stream, "error", body);
+                for (kind, body) in conv.finish("pipeline_restarted") {
+                    app.publish(&stream, kind, body);
+                }
+                let (app2, spec2) = (app.clone(), stream.spec.clone());
+                match tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2)).await {
+                    Ok(Ok((p, names))) => {
+                        pipeline = Some(p);
+                        conv = EventState::new(names);
+                        *stream.failed.lock().expect("failed lock") = None;
+                    }
+                    _ => {
+                        *stream.failed.lock().expect("failed lock") =
+                            Some("the pipeline could not be rebuilt".into());
+                    }
+                }
+                Err(err)
+            }
+        };
+        done.send_replace(Some(outcome));
+    }
+    // Closed and drained: end what is reported, then tell subscribers to close.
+    let reason = if app.phase() == crate::server::Phase::Running {
+        "stream_deleted"
+    } else {
+        "shutdown"
+    };
+    for (kind, mut body) in conv.finish(reason) {
+        body.insert(
+            "frame_id".into(),
+            json!(stream.last_frame_id.load(Ordering::SeqCst)),
+        );
+        app.publish(&stream, kind, body);
+    }
+    let mut body = Map::new();
+    body.insert("reason".into(), reason.into());
+    app.publish(&stream, "stream_end", body);
+    stream.busy.store(false, Ordering::SeqCst);
+    stream.idle.notify_waiters();
+    stream.ended.send_replace(true);
+}
