@@ -77,9 +77,11 @@ def main():
         assert got.shape == ref.shape == (1, 4 + len(CLASSES), (h // 4) * (w // 4)), (got.shape, ref.shape)
         box_err = np.abs(got[:, :4] - ref[:, :4]).max()
         sc_err = np.abs(got[:, 4:] - ref[:, 4:])
-        # the peak test (x == maxpool(x)) may flip on exact ties; count those separately
-        flips = int((sc_err > 1e-3).sum())
-        err = float(np.where(sc_err > 1e-3, 0, sc_err).max())
+        # the peak test (x == maxpool(x)) may flip on near-ties (a cell is a peak in one graph and
+        # zeroed in the other); count those separately, compare the rest
+        flip = (got[:, 4:] == 0) != (ref[:, 4:] == 0)
+        flips = int(flip.sum())
+        err = float(np.where(flip, 0, sc_err).max())
         worst = max(worst, err, box_err / 100)
         print(f"{w}x{h}: shape {got.shape} max|box diff| {box_err:.2e} px, max|score diff| {err:.2e}, "
               f"peak flips {flips}, max score {got[:, 4:].max():.3f}")
