@@ -8,7 +8,7 @@ use clap::Args;
 use serde_json::json;
 
 use super::ConfigArgs;
-use crate::server::{Server, streams};
+use crate::server::Server;
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -80,7 +80,7 @@ async fn start_demo(
             "pace": "realtime",
             "loop": true,
         });
-        match streams::create(&server.app, &body).await {
+        match crate::server::create_stream(&server.app, &body).await {
             Ok(_) => return Ok(format!("{} through {detector}", video.display())),
             Err(e) => eprintln!(
                 "the demo cannot run {} through {detector} ({e}); showing the generated clip instead",
@@ -106,7 +106,7 @@ async fn start_demo(
         "fps": 10.0,
         "loop": true,
     });
-    streams::create(&server.app, &body)
+    crate::server::create_stream(&server.app, &body)
         .await
         .map_err(|e| anyhow::anyhow!("cannot create the demo stream: {e}"))?;
     Ok("a generated clip with simulated detections".into())

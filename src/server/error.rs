@@ -1,5 +1,6 @@
 //! JSON errors: every failure answers `{"error": {"code", "message"}}` with a fitting status.
 
+use axum::extract::rejection::BytesRejection;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
@@ -131,4 +132,15 @@ pub fn code_for_status(status: StatusCode) -> &'static str {
         s if s.is_client_error() => "bad_request",
         _ => "internal",
     }
+}
+
+/// A body rejection (over the size limit, broken connection) as a JSON error.
+pub fn body_error(r: BytesRejection) -> ApiError {
+    let status = r.status();
+    let code = if status == StatusCode::PAYLOAD_TOO_LARGE {
+        "body_too_large"
+    } else {
+        "bad_body"
+    };
+    ApiError::new(status, code, r.body_text())
 }

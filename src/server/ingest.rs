@@ -22,7 +22,7 @@ use super::config::Overflow;
 use super::decode::{self, FrameDesc, FrameFormat, FrameLimits};
 use super::error::ApiError;
 use super::streams::{IdCheck, Incoming, Outcome, Stream};
-use super::{App, Phase, SocketGuard, routes};
+use super::{App, Phase, SocketGuard};
 use crate::core::Frame;
 
 #[derive(Debug, Deserialize)]
@@ -223,7 +223,7 @@ async fn ingest_one(
     body: Result<Bytes, BytesRejection>,
     received: Instant,
 ) -> Result<(Accepted, watch::Receiver<Option<Outcome>>), ApiError> {
-    let body = body.map_err(routes::body_error)?;
+    let body = body.map_err(super::error::body_error)?;
     let desc = decode::describe(
         header(headers, "content-type")?,
         header(headers, "x-frame-format")?,

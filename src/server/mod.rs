@@ -14,6 +14,7 @@ pub mod events;
 pub mod ingest;
 pub mod metrics;
 pub mod routes;
+pub mod source_url;
 pub mod sources;
 pub mod streams;
 pub mod subscribe;
@@ -223,6 +224,16 @@ impl App {
 }
 
 /// Waits until `rx` holds a value for which `f` is true (or its sender is gone).
+/// Creates a stream from its definition (see [`streams::create`]) and starts its server-side
+/// source, if it names one. The HTTP API and `uavtrack serve --stream` both come here.
+pub async fn create_stream(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, error::ApiError> {
+    let stream = streams::create(app, body).await?;
+    if stream.spec.source.is_some() {
+        tokio::spawn(sources::run(app.clone(), stream.clone()));
+    }
+    Ok(stream)
+}
+
 pub async fn wait_until<T>(rx: &mut watch::Receiver<T>, f: impl FnMut(&T) -> bool) {
     let _ = rx.wait_for(f).await;
 }

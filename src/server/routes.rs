@@ -154,20 +154,9 @@ async fn track_requests(State(app): State<Arc<App>>, req: Request, next: Next) -
 
 /// The body of a JSON request, with body-limit and JSON errors answered as JSON.
 pub fn json_body(body: Result<Bytes, BytesRejection>) -> Result<Value, ApiError> {
-    let bytes = body.map_err(body_error)?;
+    let bytes = body.map_err(super::error::body_error)?;
     serde_json::from_slice(&bytes)
         .map_err(|e| ApiError::bad_request("bad_json", format!("body is not valid JSON: {e}")))
-}
-
-/// A body rejection (over the size limit, broken connection) as a JSON error.
-pub fn body_error(r: BytesRejection) -> ApiError {
-    let status = r.status();
-    let code = if status == StatusCode::PAYLOAD_TOO_LARGE {
-        "body_too_large"
-    } else {
-        "bad_body"
-    };
-    ApiError::new(status, code, r.body_text())
 }
 
 async fn list_streams(State(app): State<Arc<App>>) -> Response {
@@ -186,7 +175,7 @@ async fn create_stream(
         return Err(ApiError::unavailable("the service is shutting down"));
     }
     let value = json_body(body)?;
-    let stream = streams::create(&app, &value).await?;
+    let stream = super::create_stream(&app, &value).await?;
     let mut response = (StatusCode::CREATED, axum::Json(stream.describe(&app))).into_response();
     if let Ok(v) = HeaderValue::from_str(&format!("/v1/streams/{}", stream.id())) {
         response.headers_mut().insert(header::LOCATION, v);

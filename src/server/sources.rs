@@ -14,50 +14,13 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Map, Value, json};
 
-use super::error::ApiError;
+use super::source_url::is_live;
 use super::streams::{Incoming, Pace, SourceStatus, Stream};
 use super::{App, Phase};
 use crate::source::{self, FrameSource, KillHandle, VideoSource};
 
 /// How often a pass's watchdog checks whether its stream or the service has stopped.
 const WATCHDOG_PERIOD: Duration = Duration::from_millis(100);
-
-/// URL schemes read as live streams (retried with backoff; ffmpeg reads them directly).
-pub const LIVE_SCHEMES: &[&str] = &[
-    "rtsp", "rtsps", "rtmp", "http", "https", "udp", "tcp", "srt",
-];
-
-fn scheme(url: &str) -> Option<&str> {
-    url.split_once("://").map(|(s, _)| s)
-}
-
-pub fn is_live(url: &str) -> bool {
-    scheme(url).is_some_and(|s| LIVE_SCHEMES.contains(&s.to_ascii_lowercase().as_str()))
-}
-
-/// Checks a `source` at stream creation: a known scheme, or a local path that exists.
-pub fn check_url(url: &str) -> Result<(), ApiError> {
-    if is_live(url) {
-        return Ok(());
-    }
-    let path = url.strip_prefix("file://").unwrap_or(url);
-    if let Some(s) = scheme(path) {
-        return Err(ApiError::bad_request(
-            "bad_source",
-            format!(
-                "source scheme `{s}` is not supported (use a file path or {})",
-                LIVE_SCHEMES.join(", ")
-            ),
-        ));
-    }
-    if !Path::new(path).exists() {
-        return Err(ApiError::bad_request(
-            "bad_source",
-            format!("source `{path}` does not exist on the server"),
-        ));
-    }
-    Ok(())
-}
 
 fn open(url: &str, app: &App, kill: &KillHandle) -> Result<Box<dyn FrameSource>, String> {
     let cfg = &app.config.source;

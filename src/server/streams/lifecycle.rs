@@ -16,7 +16,8 @@ use crate::server::App;
 use crate::server::error::ApiError;
 use crate::server::events::{EventLog, EventState};
 
-/// Creates a stream: builds its pipeline, registers it and starts its worker (and source).
+/// Creates a stream: builds its pipeline, registers it and starts its worker (its server-side
+/// source, if any, is started by [`crate::server::create_stream`]).
 pub async fn create(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, ApiError> {
     let spec = parse_spec(app, body)?;
     let (pipeline, names) = {
@@ -87,9 +88,6 @@ pub async fn create(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, ApiErro
         pipeline,
         EventState::new(names),
     ));
-    if stream.spec.source.is_some() {
-        tokio::spawn(crate::server::sources::run(app.clone(), stream.clone()));
-    }
     tracing::info!(stream = stream.id(), "stream created");
     Ok(stream)
 }

@@ -216,7 +216,7 @@ pub fn parse_spec(app: &App, body: &Value) -> Result<StreamSpec, ApiError> {
                         })?,
                 ),
             };
-            crate::server::sources::check_url(&url)?;
+            crate::server::source_url::check_url(&url)?;
             Some(SourceSpec {
                 url,
                 pace,
