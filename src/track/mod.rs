@@ -227,10 +227,49 @@ pub const REGISTRY: &[TrackerEntry] = &[
 
 /// The registry entry of `name`, or the error that lists the known ones.
 pub fn entry(name: &str) -> Result<&'static TrackerEntry, TrackerError> {
+    #[cfg(test)]
+    let extra = test_trackers::REGISTRY;
+    #[cfg(not(test))]
+    let extra: &[TrackerEntry] = &[];
     REGISTRY
         .iter()
+        .chain(extra)
         .find(|e| e.name == name)
         .ok_or_else(|| TrackerError::Unknown(name.to_string()))
+}
+
+/// Trackers that exist only in unit-test builds, to drive failure paths of their callers.
+#[cfg(test)]
+pub mod test_trackers {
+    use super::*;
+
+    /// Panics on frames 2 and 4 (a stand-in for a tracker bug); otherwise reports nothing.
+    pub const PANICS_ON_2_AND_4: &str = "test_panics_on_2_and_4";
+
+    struct PanicsOn2And4;
+
+    impl Tracker for PanicsOn2And4 {
+        fn update(&mut self, ctx: &FrameContext<'_>, _: &[Detection]) -> TrackerOutput {
+            assert!(
+                ![2, 4].contains(&ctx.index),
+                "tracker bug on frame {}",
+                ctx.index
+            );
+            TrackerOutput::Multi(MultiOutput::default())
+        }
+
+        fn needs_pixels(&self) -> bool {
+            false
+        }
+    }
+
+    pub const REGISTRY: &[TrackerEntry] = &[TrackerEntry {
+        name: PANICS_ON_2_AND_4,
+        single_target: false,
+        needs_pixels: false,
+        build: |_, _, _| Ok(Box::new(PanicsOn2And4)),
+        motion: no_motion,
+    }];
 }
 
 /// The camera-motion compensator the pipeline runs for the tracker `name` (per its config).

@@ -216,3 +216,63 @@ pub(super) async fn run_worker(
     stream.idle.notify_waiters();
     stream.ended.send_replace(true);
 }
+
+#[cfg(test)]
+mod tests {
+    use std::time::{Duration, Instant};
+
+    use serde_json::json;
+
+    use super::*;
+    use crate::config::Config;
+    use crate::core::{Frame, Pixels};
+    use crate::server::streams::{self, Incoming, Outcome};
+    use crate::track::test_trackers::PANICS_ON_2_AND_4;
+
+    async fn send(app: &App, stream: &Stream, n: u64) -> Result<Outcome, ApiError> {
+        let frame = Frame::new(0, 8, 8, Pixels::Gray8(vec![0; 64])).unwrap();
+        let incoming = Incoming {
+            frame_id: None,
+            hash: n,
+            frame,
+            received: Instant::now(),
+            decode: Duration::ZERO,
+            keep_index: false,
+        };
+        let (_, mut done) = stream.accept(app, incoming, None)?;
+        let outcome = done.wait_for(|o| o.is_some()).await.unwrap().clone();
+        Ok(outcome.unwrap())
+    }
+
+    #[tokio::test]
+    async fn a_panicked_pipeline_is_rebuilt_and_a_failed_rebuild_fails_the_stream_once() {
+        let dets = tempfile::tempdir().unwrap();
+        std::fs::write(dets.path().join("s.txt"), "").unwrap();
+        let app = App::new(Config::defaults());
+        let body = json!({
+            "id": "s",
+            "tracker": PANICS_ON_2_AND_4,
+            "detector": format!("replay:{}", dets.path().display()),
+        });
+        let stream = streams::create(&app, &body).await.unwrap();
+        for n in 0..2 {
+            assert!(send(&app, &stream, n).await.unwrap().is_ok(), "frame {n}");
+        }
+        // Frame 2: the tracker panics; the frame is answered, the pipeline rebuilt.
+        let err = send(&app, &stream, 2).await.unwrap().unwrap_err();
+        assert_eq!(err.code, "pipeline_panic");
+        assert!(stream.failed.lock().unwrap().is_none());
+        assert!(send(&app, &stream, 3).await.unwrap().is_ok(), "rebuilt");
+        // Frame 4 panics again, and now the rebuild fails (its detections are gone).
+        drop(dets);
+        let err = send(&app, &stream, 4).await.unwrap().unwrap_err();
+        assert_eq!(err.code, "pipeline_panic");
+        assert!(stream.failed.lock().unwrap().is_some());
+        // From then on ingest refuses frames with one clear error instead of queueing them.
+        for n in 5..7 {
+            let err = send(&app, &stream, n).await.unwrap_err();
+            assert_eq!((err.status.as_u16(), err.code), (503, "stream_failed"));
+        }
+        assert_eq!(stream.describe(&app)["state"], "failed");
+    }
+}
