@@ -12,6 +12,7 @@ pub mod motion;
 pub mod pipeline;
 #[cfg(feature = "server")]
 pub mod server;
+pub mod soar;
 pub mod source;
 pub mod track;
 pub mod verify;

@@ -1,28 +1,39 @@
 //! A stream's detection stage: its detector, the frame history a temporal detector sees, and
-//! the input size. The CLI's `track`, `detect` and `eval detect` and the server all detect
+//! the resolution policy that picks the input size per frame. The CLI's `track`, `detect` and `eval detect` and the server all detect
 //! through it, so every ingest path feeds a temporal model the same way.
 
 use super::history::FrameHistory;
 use crate::config::Config;
 use crate::core::{Frame, FrameMeta, FrameWindow, InputSize};
 use crate::detect::{DetectError, Detector, DetectorOutput};
+use crate::soar::{FixedResolution, ResolutionPolicy};
 
 pub struct DetectStage {
     detector: Box<dyn Detector>,
     history: FrameHistory,
-    input_size: Option<InputSize>,
+    resolution: Box<dyn ResolutionPolicy>,
     /// Every frame stands alone (a source of unrelated still images).
     stills: bool,
 }
 
 impl DetectStage {
-    /// History as deep as the detector asks, restarted after pauses longer than `max_gap_s`.
+    /// History as deep as the detector asks, restarted after pauses longer than `max_gap_s`;
+    /// `input_size` on every frame ([`FixedResolution`]).
     pub fn new(detector: Box<dyn Detector>, input_size: Option<InputSize>, max_gap_s: f64) -> Self {
+        Self::with_policy(detector, Box::new(FixedResolution(input_size)), max_gap_s)
+    }
+
+    /// [`DetectStage::new`] with a resolution policy of its own.
+    pub fn with_policy(
+        detector: Box<dyn Detector>,
+        resolution: Box<dyn ResolutionPolicy>,
+        max_gap_s: f64,
+    ) -> Self {
         let history = FrameHistory::new(detector.history(), max_gap_s);
         Self {
             detector,
             history,
-            input_size,
+            resolution,
             stills: false,
         }
     }
@@ -47,19 +58,27 @@ impl DetectStage {
         self.detector.as_ref()
     }
 
-    pub fn input_size(&self) -> Option<InputSize> {
-        self.input_size
-    }
-
     /// Detects in the next frame of the stream, with the history that leads up to it.
     pub fn detect(&mut self, frame: &Frame) -> Result<DetectorOutput, DetectError> {
         if self.stills {
             return self.detect_still(frame);
         }
-        let out = self
-            .detector
-            .detect(self.history.window(frame), self.input_size);
+        if self.history.restarts_at(frame) {
+            self.resolution.reset();
+        }
+        let size = self.resolution.input_size();
+        let out = self.detector.detect(self.history.window(frame), size);
         self.history.push(frame);
+        self.observed(out)
+    }
+
+    fn observed(
+        &mut self,
+        out: Result<DetectorOutput, DetectError>,
+    ) -> Result<DetectorOutput, DetectError> {
+        if let Ok(o) = &out {
+            self.resolution.observe(o);
+        }
         out
     }
 
@@ -67,8 +86,10 @@ impl DetectStage {
     /// stream's history starts afresh after it.
     pub fn detect_still(&mut self, frame: &Frame) -> Result<DetectorOutput, DetectError> {
         self.history.clear();
-        self.detector
-            .detect(FrameWindow::still(frame), self.input_size)
+        self.resolution.reset();
+        let size = self.resolution.input_size();
+        let out = self.detector.detect(FrameWindow::still(frame), size);
+        self.observed(out)
     }
 
     /// A frame without pixels (replay detectors answer from its index); it breaks the history.
@@ -138,5 +159,66 @@ mod tests {
             stills.detect(&frame(i)).unwrap();
         }
         assert_eq!(*seen.lock().unwrap(), [0, 0, 0]);
+    }
+
+    /// A policy that answers a new width per call and logs what the stage tells it.
+    struct Logging(Arc<Mutex<Vec<String>>>, u32);
+
+    impl ResolutionPolicy for Logging {
+        fn input_size(&mut self) -> Option<InputSize> {
+            self.1 += 32;
+            Some(InputSize {
+                width: self.1,
+                height: 32,
+            })
+        }
+        fn observe(&mut self, output: &DetectorOutput) {
+            let w = output.input_size.map_or(0, |s| s.width);
+            self.0.lock().unwrap().push(format!("saw {w}"));
+        }
+        fn reset(&mut self) {
+            self.0.lock().unwrap().push("reset".into());
+        }
+    }
+
+    /// Returns the input size it was asked for.
+    struct EchoSize(Vec<String>);
+
+    impl Detector for EchoSize {
+        fn class_names(&self) -> &[String] {
+            &self.0
+        }
+        fn native_size(&self) -> Option<InputSize> {
+            None
+        }
+        fn detect(
+            &mut self,
+            _: FrameWindow<'_>,
+            input_size: Option<InputSize>,
+        ) -> Result<DetectorOutput, DetectError> {
+            Ok(DetectorOutput {
+                input_size,
+                ..DetectorOutput::default()
+            })
+        }
+    }
+
+    #[test]
+    fn the_resolution_policy_picks_each_size_and_restarts_with_the_stream() {
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let policy = Box::new(Logging(Arc::clone(&log), 0));
+        let detector = Box::new(EchoSize(vec!["drone".into()]));
+        let mut stage = DetectStage::with_policy(detector, policy, 1.0);
+        let frame = |i| Frame::new(i, 4, 4, Pixels::Gray8(vec![0; 16])).unwrap();
+        for i in [0, 1, 5] {
+            stage.detect(&frame(i)).unwrap();
+        }
+        stage.detect_still(&frame(6)).unwrap();
+        assert_eq!(
+            *log.lock().unwrap(),
+            [
+                "reset", "saw 32", "saw 64", "reset", "saw 96", "reset", "saw 128"
+            ]
+        );
     }
 }

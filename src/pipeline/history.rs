@@ -9,14 +9,38 @@ use crate::core::{Frame, FrameWindow, Pixels};
 pub struct FrameHistory {
     /// Newest first, at most `depth`.
     frames: Vec<Frame>,
+    /// The newest frame's position, size and kind (kept also when `depth` is 0, so continuity is
+    /// known to every user of the stage).
+    last: Option<Mark>,
     depth: usize,
     max_gap_s: f64,
+}
+
+/// What continuity is judged on.
+#[derive(Debug, Clone, Copy)]
+struct Mark {
+    index: u64,
+    timestamp: Option<f64>,
+    size: (u32, u32),
+    kind: std::mem::Discriminant<Pixels>,
+}
+
+impl Mark {
+    fn of(frame: &Frame) -> Self {
+        Self {
+            index: frame.index,
+            timestamp: frame.timestamp,
+            size: (frame.width(), frame.height()),
+            kind: std::mem::discriminant(frame.pixels()),
+        }
+    }
 }
 
 impl FrameHistory {
     pub fn new(depth: usize, max_gap_s: f64) -> Self {
         Self {
             frames: Vec::with_capacity(depth),
+            last: None,
             depth,
             max_gap_s,
         }
@@ -36,16 +60,19 @@ impl FrameHistory {
 
     pub fn clear(&mut self) {
         self.frames.clear();
+        self.last = None;
+    }
+
+    /// Whether `frame` starts the stream afresh: the first frame, or one that does not continue
+    /// the newest (a gap, a long pause, another size or pixel format).
+    pub fn restarts_at(&self, frame: &Frame) -> bool {
+        self.last.is_none_or(|last| !self.continues(&last, frame))
     }
 
     /// `frame` with the history that leads up to it; history that does not continue into
     /// `frame` is dropped first.
     pub fn window<'a>(&'a mut self, frame: &'a Frame) -> FrameWindow<'a> {
-        if self
-            .frames
-            .first()
-            .is_some_and(|last| !self.continues(last, frame))
-        {
+        if self.restarts_at(frame) {
             self.frames.clear();
         }
         FrameWindow {
@@ -56,6 +83,7 @@ impl FrameHistory {
 
     /// Remembers `frame` as the newest one (nothing is kept when the depth is 0).
     pub fn push(&mut self, frame: &Frame) {
+        self.last = Some(Mark::of(frame));
         if self.depth == 0 {
             return;
         }
@@ -65,16 +93,14 @@ impl FrameHistory {
         self.frames.insert(0, frame.clone());
     }
 
-    fn continues(&self, last: &Frame, next: &Frame) -> bool {
-        let same_kind = std::mem::discriminant::<Pixels>(last.pixels())
-            == std::mem::discriminant::<Pixels>(next.pixels());
+    fn continues(&self, last: &Mark, next: &Frame) -> bool {
         let in_time = match (last.timestamp, next.timestamp) {
             (Some(a), Some(b)) => b > a && b - a <= self.max_gap_s,
             _ => true,
         };
         next.index == last.index + 1
-            && (last.width(), last.height()) == (next.width(), next.height())
-            && same_kind
+            && last.size == (next.width(), next.height())
+            && last.kind == std::mem::discriminant(next.pixels())
             && in_time
     }
 }
