@@ -178,11 +178,12 @@ def _burn_text(f: np.ndarray, rng: np.random.Generator):
 
 
 def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.random.Generator,
-            scale=(0.6, 1.7), sensor=True):
-    """Random scale + crop (biased to contain an object), flips, brightness/contrast, gamma, blur,
-    noise and, with `sensor`, the look of other cameras (low resolution upsampled, vignetting,
-    burned-in text). img uint8 [H, W, C] (a temporal stack: one geometry and gain for all channels,
-    independent noise); boxes [n, 5] (cls, x, y, w, h). Returns uint8 [out_h, out_w, C], boxes."""
+            scale=(0.6, 1.7), sensor=True, focus=None):
+    """Random scale + crop (biased to contain an object, or the `focus` box [x, y, w, h] when
+    given: a hard negative), flips, brightness/contrast, gamma, blur, noise and, with `sensor`,
+    the look of other cameras (low resolution upsampled, vignetting, burned-in text). img uint8
+    [H, W, C] (a temporal stack: one geometry and gain for all channels, independent noise);
+    boxes [n, 5] (cls, x, y, w, h). Returns uint8 [out_h, out_w, C], boxes."""
     import cv2
 
     h0, w0, nch = img.shape
@@ -190,6 +191,8 @@ def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.
     nw, nh = max(8, int(round(w0 * s))), max(8, int(round(h0 * s)))
     im = _resize(img, nw, nh)
     b = boxes.copy()
+    if focus is not None:  # carried through the geometry as a row of class -1, dropped after the crop
+        b = np.vstack([b, np.array([[-1, *focus]], np.float32)])
     b[:, 1:] *= np.array([nw / w0, nh / h0, nw / w0, nh / h0], np.float32)
     # pad to at least the output size (pad value 114, as the letterbox does)
     if nw < out_w or nh < out_h:
@@ -201,9 +204,9 @@ def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.
         b[:, 1] += ox
         b[:, 2] += oy
         nh, nw = ph, pw
-    # crop: with p=0.85 keep a random object fully inside
-    if len(b) and rng.random() < 0.85:
-        k = rng.integers(len(b))
+    # crop: keep the focus box, else with p=0.85 a random object, fully inside
+    if focus is not None or (len(b) and rng.random() < 0.85):
+        k = len(b) - 1 if focus is not None else rng.integers(len(b))
         x, y, w, h = b[k, 1:]
         lo_x, hi_x = max(0, int(np.ceil(x + w - out_w))), min(nw - out_w, int(np.floor(x)))
         lo_y, hi_y = max(0, int(np.ceil(y + h - out_h))), min(nh - out_h, int(np.floor(y)))
@@ -220,6 +223,7 @@ def augment(img: np.ndarray, boxes: np.ndarray, out_w: int, out_h: int, rng: np.
     x2 = np.clip(b[:, 1] + b[:, 3], 0, out_w)
     y2 = np.clip(b[:, 2] + b[:, 4], 0, out_h)
     keep = ((x2 - x1) * (y2 - y1) >= 0.4 * b[:, 3] * b[:, 4]) & (x2 - x1 >= 2) & (y2 - y1 >= 2)
+    keep &= b[:, 0] >= 0
     b = np.stack([b[:, 0], x1, y1, x2 - x1, y2 - y1], 1)[keep]
     # flips
     if rng.random() < 0.5:

@@ -102,9 +102,9 @@ def main():
     ckpt = f"checkpoints/{a.ckpt.name}"
     train = "OMP_NUM_THREADS=1 .venv/bin/python train.py"
     command = f"{train} --steps {first['args']['steps']} --ckpt {ckpt}"
-    for k in ("lr", "fold"):
-        if first["args"].get(k) not in (None, "", "None", "0.003"):
-            command += f" --{k} {first['args'][k]}"
+    for k in ("lr", "fold", "hard", "p_hard"):
+        if first["args"].get(k) not in (None, "", "None", "0.003", "0.0"):
+            command += f" --{k.replace('_', '-')} {first['args'][k]}"
     init = state.get("init")
     if init:  # a second schedule started from an earlier checkpoint's EMA weights
         command += f" --init {init['from']}"

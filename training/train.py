@@ -66,13 +66,24 @@ def sampling_weights(fs: FrameSet, held_out: list[str] = ()) -> np.ndarray:
     return w / w.sum()
 
 
-def batch(fs: FrameSet, idx, w, h, rng, nc, p_aligned, p_still):
+def hard_negatives(fs: FrameSet, path: Path, held_out: list[str]) -> list[tuple[int, list[float]]]:
+    """(frame index, box) of mine_negatives.py's list, outside the held-out videos."""
+    start = {name: (s, m) for name, _, s, m in fs.videos if name not in held_out}
+    out = []
+    for h in json.loads(path.read_text()):
+        s, m = start.get(h["video"], (0, -1))
+        if h["t"] < m:
+            out.append((s + h["t"], h["box"]))
+    return out
+
+
+def batch(fs: FrameSet, idx, w, h, rng, nc, p_aligned, p_still, focus=None):
     imgs, heats, boxes, wts, negs = [], [], [], [], []
-    for i in idx:
+    for k, i in enumerate(idx):
         gap = 2 if rng.random() < 0.2 else 1
         still = rng.random() < p_still
         stack = fs.stack(int(i), gap=gap, aligned=rng.random() < p_aligned, still=still)
-        im, b = augment(stack, fs.boxes[i], w, h, rng)
+        im, b = augment(stack, fs.boxes[i], w, h, rng, focus=None if focus is None else focus[k])
         if still:  # a still image's history is exact copies, noise included
             im[..., 1:] = im[..., :1]
         ht, tb, wt, ng = make_targets(b, nc, h, w)
@@ -112,6 +123,8 @@ def main():
     ap.add_argument("--runs", type=Path, default=Path("runs"))
     ap.add_argument("--fold", default="", help="K/N: leave out every N-th train video of each class "
                     "from the K-th (cross-validation: detections on them tune the tracker)")
+    ap.add_argument("--hard", type=Path, help="mine_negatives.py JSON: hard negatives to centre crops on")
+    ap.add_argument("--p-hard", type=float, default=0.0, help="share of crops centred on a hard negative")
     ap.add_argument("--init", type=Path, help="start a new schedule (fresh optimiser, step 0) from this "
                     "checkpoint's EMA weights; ignored once --ckpt exists (then the run resumes)")
     a = ap.parse_args()
@@ -127,6 +140,7 @@ def main():
     fs = FrameSet("train")  # train split only; val is never read here
     held_out = held_out_videos(fs, a.fold)
     weights = sampling_weights(fs, held_out)
+    hard = hard_negatives(fs, a.hard, held_out) if a.hard and a.p_hard > 0 else []
     nc = len(CLASSES)
     net = UAVDet(nc)
     ema = copy.deepcopy(net).eval()
@@ -161,7 +175,8 @@ def main():
                               "args": {k: str(v) for k, v in vars(a).items()}})
     name = a.ckpt.stem
     (a.runs / name).mkdir(parents=True, exist_ok=True)
-    print(json.dumps({"params": n_params(net), "train_frames": len(fs), "steps": a.steps, "commit": commit}), flush=True)
+    print(json.dumps({"params": n_params(net), "train_frames": len(fs), "hard_negatives": len(hard),
+                      "steps": a.steps, "commit": commit}), flush=True)
 
     def save():
         a.ckpt.parent.mkdir(parents=True, exist_ok=True)
@@ -185,7 +200,12 @@ def main():
         for g in opt.param_groups:
             g["lr"] = lr
         idx = rng.choice(len(fs), a.batch, p=weights)
-        x, th, tb, tw, tn = batch(fs, idx, cw, ch, rng, nc, a.p_aligned, a.p_still)
+        focus = None
+        if hard:
+            focus = [None] * a.batch
+            for k in np.flatnonzero(rng.random(a.batch) < a.p_hard):
+                idx[k], focus[k] = hard[rng.integers(len(hard))]
+        x, th, tb, tw, tn = batch(fs, idx, cw, ch, rng, nc, a.p_aligned, a.p_still, focus)
         net.train()
         heat, ltrb = net(x)
         lh = focal_loss(heat, th, tn)
