@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# A cross-validation checkpoint on the train videos it never saw: raw export, `uavtrack detect`
+# on its held-out videos, `uavtrack eval detect` on those detections (train-only figures, for
+# choosing between training recipes without looking at val):
+#   bash training/heldout_eval.sh checkpoints/uavdet_ir_fold0_hard.pt runs/fold0_hard ../benchmarks/results/fold0-held-out.txt
+# Writes RUN/raw.onnx, RUN/heldout-dets-raw/, RUN/heldout-eval.json (score >= detector.score_thresh).
+set -euo pipefail
+cd "$(dirname "$0")"
+CKPT=$1
+RUN=$2
+LIST=$3
+SHARED=${UAVTRACK_SHARED:-../../shared}
+TRAIN="$SHARED/data/ir-drone/train"
+export OMP_NUM_THREADS=1
+mkdir -p "$RUN"
+cp ../models/uavdet_ir.toml "$RUN/raw.toml"
+if [ ! -f "$RUN/raw.onnx" ]; then
+  .venv/bin/python export.py "$CKPT" "$RUN/raw.onnx" 2>&1 | grep -v -i warn
+fi
+VIDEOS=$(sed "s|.*|$TRAIN/&.mp4|" "$LIST")
+if [ ! -f "$RUN/heldout-dets-raw/summary.json" ]; then
+  ../target/release/uavtrack detect --input $VIDEOS --detector "$RUN/raw.onnx" \
+      --out "$RUN/heldout-dets-raw" --set onnx.intra_threads=1 > /dev/null
+fi
+../target/release/uavtrack eval detect --input $VIDEOS --labels "$TRAIN" \
+    --detector "replay:$RUN/heldout-dets-raw" --json > "$RUN/heldout-eval.json"
+python3 -c "
+import json, sys
+d = json.load(open(sys.argv[1]))['classes']['drone']
+print(sys.argv[1], ' '.join(f'{k} {d[k]:.4f}' for k in ['ap50', 'ap50_95', 'precision', 'recall', 'f1', 'mean_iou']))
+" "$RUN/heldout-eval.json"
