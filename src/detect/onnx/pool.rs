@@ -112,6 +112,24 @@ mod tests {
         (Arc::new(pool), made)
     }
 
+    /// Lends a session to another thread and keeps it until told to finish; returns that
+    /// thread, the sender that finishes it and the lent session.
+    fn hold<T: Copy + Send + 'static>(
+        pool: &Arc<Pool<T>>,
+    ) -> (thread::JoinHandle<()>, mpsc::Sender<()>, T) {
+        let (release_tx, release_rx) = mpsc::channel::<()>();
+        let (inside_tx, inside_rx) = mpsc::channel::<T>();
+        let pool = Arc::clone(pool);
+        let a = thread::spawn(move || {
+            pool.run(|s| {
+                inside_tx.send(*s).unwrap();
+                release_rx.recv().unwrap();
+            })
+            .unwrap();
+        });
+        (a, release_tx, inside_rx.recv().unwrap())
+    }
+
     #[test]
     fn one_caller_reuses_the_first_session() {
         let (pool, _) = counting_pool(4);
@@ -127,19 +145,7 @@ mod tests {
         let (pool, _) = counting_pool(2);
         // Caller A holds session 0 until told to finish; caller B must get a second session
         // meanwhile instead of waiting for A.
-        let (release_tx, release_rx) = mpsc::channel::<()>();
-        let (inside_tx, inside_rx) = mpsc::channel::<usize>();
-        let a = {
-            let pool = Arc::clone(&pool);
-            thread::spawn(move || {
-                pool.run(|s| {
-                    inside_tx.send(*s).unwrap();
-                    release_rx.recv().unwrap();
-                })
-                .unwrap();
-            })
-        };
-        let held = inside_rx.recv().unwrap();
+        let (a, release_tx, held) = hold(&pool);
         let (other, _) = pool.run(|s| *s).unwrap();
         assert_ne!(held, other);
         assert_eq!(pool.opened(), 2);
@@ -150,19 +156,7 @@ mod tests {
     #[test]
     fn callers_beyond_max_wait_and_the_wait_is_reported() {
         let (pool, _) = counting_pool(1);
-        let (release_tx, release_rx) = mpsc::channel::<()>();
-        let (inside_tx, inside_rx) = mpsc::channel::<()>();
-        let a = {
-            let pool = Arc::clone(&pool);
-            thread::spawn(move || {
-                pool.run(|_| {
-                    inside_tx.send(()).unwrap();
-                    release_rx.recv().unwrap();
-                })
-                .unwrap();
-            })
-        };
-        inside_rx.recv().unwrap();
+        let (a, release_tx, _) = hold(&pool);
         let b = {
             let pool = Arc::clone(&pool);
             thread::spawn(move || pool.run(|s| *s).unwrap())
@@ -187,19 +181,7 @@ mod tests {
                 Ok(7)
             }
         }));
-        let (release_tx, release_rx) = mpsc::channel::<()>();
-        let (inside_tx, inside_rx) = mpsc::channel::<()>();
-        let a = {
-            let pool = Arc::clone(&pool);
-            thread::spawn(move || {
-                pool.run(|_| {
-                    inside_tx.send(()).unwrap();
-                    release_rx.recv().unwrap();
-                })
-                .unwrap();
-            })
-        };
-        inside_rx.recv().unwrap();
+        let (a, release_tx, _) = hold(&pool);
         assert_eq!(pool.run(|s| *s).unwrap_err(), "no memory");
         assert_eq!(pool.opened(), 1);
         fail.store(0, Ordering::SeqCst);
