@@ -19,7 +19,7 @@ import torch
 
 from data import CLASSES, FrameSet
 from evaluate import evaluate
-from model import Export, UAVDet
+from model import Export, load
 
 
 class TorchSession:
@@ -57,8 +57,7 @@ def main():
             rows.append(done[snap.name])
             continue
         ck = torch.load(snap, map_location="cpu", weights_only=False)
-        net = UAVDet(len(CLASSES))
-        net.load_state_dict(ck["model"])
+        net = load(snap, len(CLASSES))
         r = evaluate(TorchSession(net), val, 320, 256, 0.25, 0.5, a.every, history=a.history)
         d = r["classes"]["drone"]
         rows.append({"snapshot": snap.name, "step": ck["step"], "images": ck["images"], "drone_ap50": d["ap50"],

@@ -22,7 +22,7 @@ import onnxruntime as ort
 import torch
 
 from data import CLASSES, HISTORY, FrameSet, letterbox
-from model import MAX_STRIDE, Export, UAVDet, fuse_space_to_depth
+from model import MAX_STRIDE, Export, fuse_space_to_depth, load
 
 
 def main():
@@ -35,10 +35,7 @@ def main():
     a = ap.parse_args()
     torch.set_num_threads(1)
 
-    net = UAVDet(len(CLASSES))
-    ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
-    net.load_state_dict(ck["ema"] if "ema" in ck else ck["model"])
-    net.eval()
+    net = load(a.ckpt, len(CLASSES))
     # the exported graph uses the strided-conv form; the check below compares it with `model`,
     # the net as trained
     model = Export(net, box_bias=a.box_bias).eval()

@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from data import CLASSES, HISTORY
-from model import MAX_STRIDE, UAVDet, n_params
+from model import MAX_STRIDE, load, n_params
 from model_flops import macs
 
 
@@ -72,7 +72,7 @@ def main():
     L.append("description = " + q(
         "uavdet_ir v2: small anchor-free thermal-IR detector (drone, bird, airplane, helicopter) that "
         "sees the frame and the two before it; space-to-depth stem, FPN, one stride-4 head, "
-        f"{n_params(UAVDet(len(CLASSES))) / 1e6:.2f} M parameters, {size_mb:.1f} MB"))
+        f"{n_params(load(a.ckpt, len(CLASSES))) / 1e6:.2f} M parameters, {size_mb:.1f} MB"))
     L.append(f"classes = [{', '.join(q(c) for c in CLASSES)}]")
     L.append('layout = "ultralytics"  # output0 [1, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores')
     L.append('output = "output0"')

@@ -21,6 +21,14 @@ import torch.nn.functional as F
 STRIDE = 4  # output stride
 MAX_STRIDE = 32  # input H and W must be multiples of this
 
+# Named widths/depths (stages at strides 4/8/16/32, FPN head width). "v2" is the bundled model;
+# "v3" doubles the parameters where the cells are few (stride 32: 80 cells at 320x256), which
+# widens the context a box is judged in for ~15% more one-thread latency.
+ARCHS = {
+    "v2": dict(w=(16, 48, 80, 112), depth=(0, 1, 2, 1), head=24),
+    "v3": dict(w=(16, 48, 80, 128), depth=(0, 1, 2, 3), head=24),
+}
+
 
 class ConvBN(nn.Sequential):
     def __init__(self, cin, cout, k=3, act=True):
@@ -165,6 +173,19 @@ class Export(nn.Module):
         h = (t + bt + self.box_bias[1]).clamp(min=1.0)
         out = torch.cat([cx, cy, w, h, s], 1)
         return out.flatten(2)
+
+
+def build(arch: str, nc: int) -> "UAVDet":
+    return UAVDet(nc, **ARCHS[arch])
+
+
+def load(path, nc: int) -> "UAVDet":
+    """The net of a training checkpoint or snapshot (EMA weights where there are both), in eval
+    mode; checkpoints written before `arch` had a name are "v2"."""
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    net = build(ck.get("arch", {}).get("name", "v2"), nc)
+    net.load_state_dict(ck["ema"] if "ema" in ck else ck["model"])
+    return net.eval()
 
 
 def n_params(m: nn.Module) -> int:

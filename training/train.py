@@ -23,6 +23,7 @@ import json
 import math
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -34,7 +35,7 @@ import torch
 
 from data import CLASSES, FrameSet, augment
 from loss import focal_loss, giou_loss, make_targets
-from model import UAVDet, n_params
+from model import ARCHS, build, n_params
 
 DRONE_SHARE = 0.5  # of the crops drawn from drone videos; the rest split equally by other class
 
@@ -106,6 +107,7 @@ def lr_at(step, total, base, warm=0.03):
 
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--arch", default="v2", choices=sorted(ARCHS), help="network widths/depths (model.ARCHS)")
     ap.add_argument("--steps", type=int, required=True, help="length of the schedule, in steps")
     ap.add_argument("--ckpt", type=Path, required=True, help="checkpoint to resume from and write")
     ap.add_argument("--minutes", type=float, default=0, help="stop (resumably) after this long; 0 = run to the end")
@@ -142,7 +144,7 @@ def main():
     weights = sampling_weights(fs, held_out)
     hard = hard_negatives(fs, a.hard, held_out) if a.hard and a.p_hard > 0 else []
     nc = len(CLASSES)
-    net = UAVDet(nc)
+    net = build(a.arch, nc)
     ema = copy.deepcopy(net).eval()
     for p in ema.parameters():
         p.requires_grad_(False)
@@ -156,6 +158,8 @@ def main():
     state = {"step": 0, "images": 0, "wall_s": 0.0, "curve": [], "sittings": [], "held_out": held_out}
     if a.ckpt.exists():
         ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
+        if ck["arch"].get("name", "v2") != a.arch:
+            sys.exit(f"{a.ckpt} is a {ck['arch'].get('name', 'v2')} checkpoint; resume it with --arch {ck['arch'].get('name', 'v2')}")
         net.load_state_dict(ck["model"])
         ema.load_state_dict(ck["ema"])
         opt.load_state_dict(ck["opt"])
@@ -178,12 +182,14 @@ def main():
     print(json.dumps({"params": n_params(net), "train_frames": len(fs), "hard_negatives": len(hard),
                       "steps": a.steps, "commit": commit}), flush=True)
 
+    arch = {"name": a.arch, "nc": nc, "history": 2}
+
     def save():
         a.ckpt.parent.mkdir(parents=True, exist_ok=True)
         tmp = a.ckpt.with_suffix(".tmp")
         torch.save({"model": net.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(),
                     "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "state": state,
-                    "arch": {"nc": nc, "history": 2}}, tmp)
+                    "arch": arch}, tmp)
         tmp.replace(a.ckpt)
 
     def images_seen():
@@ -238,7 +244,7 @@ def main():
                   + f" img/s {(state['images'] - state['sittings'][-1]['start_step'] * a.batch) / el:.1f}", flush=True)
             run = {"loss": 0.0, "heat": 0.0, "box": 0.0, "n": 0}
         if step % a.snapshot_every == 0:
-            torch.save({"model": ema.state_dict(), "step": step, "images": images_seen()},
+            torch.save({"model": ema.state_dict(), "step": step, "images": images_seen(), "arch": arch},
                        a.runs / name / f"snap_{step:06d}.pt")
         if time.time() - last_save > a.save_min * 60:
             state["wall_s"] = wall0 + time.time() - t0
@@ -246,7 +252,7 @@ def main():
             last_save = time.time()
     state["wall_s"] = wall0 + time.time() - t0
     save()
-    torch.save({"model": ema.state_dict(), "step": state["step"], "images": images_seen()}, a.runs / name / "last.pt")
+    torch.save({"model": ema.state_dict(), "step": state["step"], "images": images_seen(), "arch": arch}, a.runs / name / "last.pt")
     print(f"stopped at step {state['step']} of {a.steps}, {state['images']} images, "
           f"{state['wall_s']/60:.1f} min in all", flush=True)
 
