@@ -13,6 +13,21 @@ info:
     environment variable), every `/v1` route needs `Authorization: Bearer TOKEN`; WebSockets may
     pass `?access_token=TOKEN` instead. Health and metrics are open unless configured otherwise.
 
+    Deny by default (docs/security.md): a stream's `source` may name only files under the
+    operator's `server.sources.allowed_roots` and URLs matching `server.sources.allowed_urls`
+    (none by default); its `detector` a model NAME of the models folder,
+    `server.default_detector`, an entry of `server.allowed_detectors`, or `replay:DIR` under the
+    roots. Anything else answers 403 `not_allowed`, the same whether a path exists or not. A
+    request with an `Origin` header other than the service's own or one of
+    `server.allowed_origins` answers 403 `origin_not_allowed` (WebSocket handshakes included).
+
+    Restarts: with `server.state_dir`, streams created here are saved and come back after a
+    restart or a crash with their definitions, ids and sources; `[[streams]]` of the config start
+    with the server. A stream's `seq` goes on from where it was (numbers reserved but not used
+    before a crash are skipped: a subscriber resuming with `?since=` gets a `gap` for them and
+    for anything lost), and its track ids continue above every id it reported. Tracker state
+    (the tracks themselves), queued frames and the replay buffer start afresh.
+
     WebSocket messages are JSON text; their schemas are in `events.schema.json` beside this file
     (`$defs`: frame, present, absent, new, update, end, source, dropped, error, stream_end, hello,
     gap, lagged, ingest_error, ingest_header).
@@ -135,6 +150,11 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
         "401": {$ref: "#/components/responses/Error"}
+        "403":
+          description: "The source or detector is not allowed by the operator, or does not exist (`not_allowed`); another site's page (`origin_not_allowed`)."
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Error"}
         "409": {$ref: "#/components/responses/Error"}
         "413": {$ref: "#/components/responses/Error"}
         "429":
@@ -368,13 +388,13 @@ components:
         id: {type: string, pattern: "^[A-Za-z0-9_.-]{1,64}$", description: "Default: s1, s2, ..."}
         name: {type: string, description: "Sequence name the detector uses (replay reads DIR/NAME.txt); default: the id."}
         tracker: {type: string, description: "Default: pipeline.tracker (mdtc)."}
-        detector: {type: string, description: "A detector spec: replay:DIR, a model NAME (uavdet_ir, yolox_nano, ...) or path/NAME.onnx; default: server.default_detector (uavdet_ir)."}
+        detector: {type: string, description: "A detector spec: a model NAME of the models folder (uavdet_ir, yolox_nano, ...), replay:DIR under server.sources.allowed_roots, or an entry of server.allowed_detectors; default: server.default_detector (uavdet_ir)."}
         input_size: {type: string, description: "Input-size policy: native or WxH (detector.input_size)."}
         target_classes: {type: array, items: {type: string}, description: "mdtc.target_classes."}
         config:
           type: object
-          description: 'Per-stream overrides of the config, by section ({"mdtc": {"det_thresh": 0.3}}) or dotted key ({"mdtc.det_thresh": 0.3}); not server.'
-        source: {type: string, description: "Video file, image folder, or rtsp:// http:// https:// rtmp:// udp:// tcp:// srt:// URL pulled by the server through ffmpeg. A live URL that fails, ends, or sends no data for source.network_timeout_s (a stalled camera) is retried with backoff (server.sources); the stream's source status and `source` messages say why."}
+          description: 'Per-stream overrides of the config, by section ({"mdtc": {"det_thresh": 0.3}}) or dotted key ({"mdtc.det_thresh": 0.3}); not server, source or onnx (set by the operator only: programs, model folders).'
+        source: {type: string, description: "Video file or image folder under server.sources.allowed_roots, or an rtsp:// http:// https:// rtmp:// udp:// tcp:// srt:// URL matching server.sources.allowed_urls, pulled by the server through ffmpeg (nothing is allowed by default: 403 not_allowed). A live URL that fails, ends, or sends no data for source.network_timeout_s (a stalled camera) is retried with backoff (server.sources); the stream's source status and `source` messages say why."}
         pace: {enum: [realtime, max], description: "realtime: at the source's rate, a full queue follows server.limits.overflow; max: as fast as processed, nothing dropped."}
         loop: {type: boolean, description: "Restart a file source at its end."}
         fps: {type: number, exclusiveMinimum: 0, description: "Frame rate for realtime pacing when the source has none (image folders; default 25)."}

@@ -34,8 +34,12 @@ COPY models /opt/uavtrack/models
 USER uavtrack
 WORKDIR /var/lib/uavtrack
 EXPOSE 8080
-# Tokens: set UAVTRACK_TOKENS (comma-separated) to require bearer auth on /v1.
+# Tokens: set UAVTRACK_TOKENS (comma-separated) to require bearer auth on /v1. The service binds
+# 0.0.0.0 in the container and refuses to start there without tokens (docs/security.md), unless
+# run with --set server.auth.allow_public_bind_without_tokens=true.
 ENTRYPOINT ["uavtrack"]
-# The bundled models (the default detector uavdet_ir) live in /opt/uavtrack/models.
-CMD ["serve", "--bind", "0.0.0.0:8080", "--set", "onnx.models_dir=\"/opt/uavtrack/models\""]
+# The bundled models (the default detector uavdet_ir) live in /opt/uavtrack/models; streams are
+# saved in /var/lib/uavtrack/state (mount a volume there to keep them across containers).
+CMD ["serve", "--bind", "0.0.0.0:8080", "--set", "onnx.models_dir=\"/opt/uavtrack/models\"", \
+     "--set", "server.state_dir=\"/var/lib/uavtrack/state\""]
 HEALTHCHECK --interval=10s --timeout=3s CMD ["/bin/sh", "-c", "exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /healthz HTTP/1.0\\r\\n\\r\\n' >&3 && grep -q ok <&3"]

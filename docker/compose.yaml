@@ -8,12 +8,16 @@ services:
       context: ..
       dockerfile: docker/Dockerfile
     # --demo loops a generated clip so the dashboard has data; drop it for real cameras.
-    command: ["serve", "--bind", "0.0.0.0:8080", "--demo", "--demo-dir", "/tmp/demo"]
+    # Inside the container the service must bind 0.0.0.0; without tokens it then refuses to
+    # start unless told it may: here the port is published on the host's loopback only. Set
+    # UAVTRACK_TOKENS (and drop the opt-in) before publishing it anywhere else.
+    command: ["serve", "--bind", "0.0.0.0:8080", "--demo", "--demo-dir", "/tmp/demo",
+              "--set", "server.auth.allow_public_bind_without_tokens=true"]
     environment:
       RUST_LOG: info
       # UAVTRACK_TOKENS: "change-me"
     ports:
-      - "8080:8080"
+      - "127.0.0.1:8080:8080"
     restart: unless-stopped
   prometheus:
     image: prom/prometheus:v3.4.1

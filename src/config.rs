@@ -24,6 +24,8 @@ pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// Streams `uavtrack serve` starts with (`[[streams]]`: stream definitions).
+    pub streams: Vec<serde_json::Value>,
     pub pipeline: PipelineConfig,
     pub source: SourceConfig,
     pub detector: DetectorConfig,

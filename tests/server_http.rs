@@ -260,8 +260,8 @@ create(r#"{"detector": "replay:/x", "colour": 1, "config": {"mdtc": {"det_threso
     expect_error_for(create(r#"{"detector": "onnx-ish"}"#), 400, "bad_detector").await;
     expect_error_for(
         create(r#"{"detector": "replay:/nonexistent/dir"}"#),
-        400,
-        "bad_detector",
+        403,
+        "not_allowed",
     )
     .await;
     expect_error_for(
@@ -295,9 +295,12 @@ create(r#"{"detector": "replay:/x", "colour": 1, "config": {"mdtc": {"det_threso
     )
     .await;
     expect_error_for(
-        create(r#"{"detector": "replay:/x", "source": "/no/such/video.mp4"}"#),
-        400,
-        "bad_source",
+        create(&format!(
+            r#"{{"detector": "replay:{}", "source": "/tmp/no/such/video.mp4"}}"#,
+            dets.display()
+        )),
+        403,
+        "not_allowed",
     )
     .await;
     expect_error_for(

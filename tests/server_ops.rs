@@ -319,6 +319,11 @@ fn sigterm_finishes_accepted_frames_flushes_events_and_closes_sockets() {
             "server.workers=1",
             "--set",
             "server.limits.queue_depth=64",
+            "--set",
+            &format!(
+                "server.sources.allowed_roots=[{:?}]",
+                tmp.path().display().to_string()
+            ),
         ])
         .env("UAVTRACK_TOKENS", "tok-XYZZY-123")
         .env("RUST_LOG", "debug")

@@ -1,6 +1,7 @@
 //! Request parsing: frame headers (Content-Type, X-Frame-*), stream definitions (JSON with config
-//! overrides), the ingest WebSocket's JSON header, and bearer tokens in headers and query strings.
-//! Input: up to five parts separated by 0xFF bytes.
+//! overrides, and the policy's checks of their sources and detectors), source URLs and browser
+//! origins against allow-lists, the ingest WebSocket's JSON header, and bearer tokens in headers
+//! and query strings. Input: up to five parts separated by 0xFF bytes.
 #![no_main]
 
 use std::sync::{Arc, OnceLock};
@@ -11,7 +12,15 @@ use uavtrack::server::{App, auth, decode, ingest::WsFrameHeader, streams};
 
 fn app() -> &'static Arc<App> {
     static APP: OnceLock<Arc<App>> = OnceLock::new();
-    APP.get_or_init(|| App::new(Config::defaults()))
+    APP.get_or_init(|| {
+        // Allow-lists with entries, so the checks get past "nothing is allowed".
+        let sets = [
+            format!("server.sources.allowed_roots=[{:?}]", std::env::temp_dir().display().to_string()),
+            "server.sources.allowed_urls=[\"rtsp://*.cams.example\", \"http://10.0.0.7:8554\"]".to_string(),
+            "server.allowed_origins=[\"https://ops.example.com\"]".to_string(),
+        ];
+        App::new(Config::load(None, &sets).expect("fuzz config")).expect("fuzz app")
+    })
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -28,9 +37,13 @@ fuzz_target!(|data: &[u8]| {
             let _ = auth::allowed(app(), &req);
         }
     }
+    if let Some(url) = text(3) {
+        let _ = app().policy.source(url);
+        let _ = app().policy.origin_allowed(url, text(2));
+    }
     if let Some(json) = parts.get(4) {
         if let Ok(v) = serde_json::from_slice::<serde_json::Value>(json) {
-            let _ = streams::parse_spec(app(), &v);
+            let _ = streams::parse_spec(app(), &v, false);
         }
         let _ = serde_json::from_slice::<WsFrameHeader>(json);
     }

@@ -32,6 +32,17 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     if let Some(b) = &args.bind {
         config.server.bind = b.clone();
     }
+    if args.demo {
+        // The demo's own clip, and nothing else, becomes a source clients may name.
+        std::fs::create_dir_all(&args.demo_dir)
+            .with_context(|| format!("cannot create {}", args.demo_dir.display()))?;
+        let roots = &mut config.server.sources.allowed_roots;
+        roots.push(args.demo_dir.display().to_string());
+        let video = crate::config::shared_dir().join(DEMO_VIDEO);
+        if video.is_file() {
+            roots.push(video.display().to_string());
+        }
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

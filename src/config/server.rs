@@ -13,6 +13,9 @@ pub struct ServerConfig {
     pub request_timeout_s: f64,
     pub shutdown_grace_s: f64,
     pub default_detector: String,
+    pub allowed_detectors: Vec<String>,
+    pub allowed_origins: Vec<String>,
+    pub state_dir: String,
     pub auth: AuthConfig,
     pub limits: LimitsConfig,
     pub sources: SourcesConfig,
@@ -25,6 +28,7 @@ pub struct AuthConfig {
     pub tokens_env: String,
     pub open_health: bool,
     pub open_metrics: bool,
+    pub allow_public_bind_without_tokens: bool,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -54,6 +58,8 @@ pub enum Overflow {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SourcesConfig {
+    pub allowed_roots: Vec<String>,
+    pub allowed_urls: Vec<String>,
     pub backoff_initial_s: f64,
     pub backoff_max_s: f64,
     pub max_retries: u32,

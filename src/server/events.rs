@@ -16,6 +16,7 @@ use serde::Serialize;
 use serde_json::{Map, Value, json};
 use tokio::sync::broadcast;
 
+use super::state::Persisted;
 use crate::core::BBox;
 use crate::track::{TargetResult, TargetState, TrackerOutput};
 
@@ -38,6 +39,8 @@ impl Message {
 pub struct EventLog {
     stream: String,
     inner: Mutex<Ring>,
+    /// Saves the stream's seq reservation (`server.state_dir`), so numbers continue after a restart.
+    persisted: Option<Arc<Persisted>>,
     tx: broadcast::Sender<Arc<Message>>,
     global: broadcast::Sender<Arc<Message>>,
 }
@@ -58,17 +61,21 @@ pub struct Subscription {
 }
 
 impl EventLog {
+    /// A log whose first message gets `first_seq` (1, or where a restarted stream continues).
     pub fn new(
         stream: &str,
         capacity: usize,
         subscriber_buffer: usize,
         global: broadcast::Sender<Arc<Message>>,
+        first_seq: u64,
+        persisted: Option<Arc<Persisted>>,
     ) -> Self {
         let (tx, _) = broadcast::channel(subscriber_buffer.max(1));
         Self {
             stream: stream.to_string(),
+            persisted,
             inner: Mutex::new(Ring {
-                next_seq: 1,
+                next_seq: first_seq.max(1),
                 messages: VecDeque::with_capacity(capacity.min(4096)),
                 capacity: capacity.max(1),
             }),
@@ -82,6 +89,9 @@ impl EventLog {
     pub fn publish(&self, kind: &'static str, mut body: Map<String, Value>) -> Arc<Message> {
         let mut ring = self.inner.lock().expect("event ring lock");
         let seq = ring.next_seq;
+        if let Some(p) = &self.persisted {
+            p.reserve_seq(seq);
+        }
         ring.next_seq += 1;
         let mut obj = Map::with_capacity(body.len() + 3);
         obj.insert("seq".into(), seq.into());
@@ -149,6 +159,11 @@ pub struct TrackJson {
 /// Turns tracker outputs into per-frame results and lifecycle transitions, per stream.
 pub struct EventState {
     class_names: Vec<String>,
+    /// Added to the tracker's ids: ids continue past every id the stream published before a
+    /// restart of its pipeline or of the service.
+    id_base: u64,
+    /// Highest track id published (`id_base` before the first).
+    max_id: u64,
     next_track_id: u64,
     /// Single-target: the id of the present target; `None` = absent. `present` is `None` before
     /// the first frame.
@@ -186,10 +201,13 @@ impl Converted {
 }
 
 impl EventState {
-    pub fn new(class_names: Vec<String>) -> Self {
+    /// Track ids start after `id_base`.
+    pub fn new(class_names: Vec<String>, id_base: u64) -> Self {
         Self {
             class_names,
-            next_track_id: 1,
+            id_base,
+            max_id: id_base,
+            next_track_id: id_base + 1,
             current: None,
             present: None,
             last_track: None,
@@ -208,10 +226,17 @@ impl EventState {
 
     /// The tracks and transitions of one tracker output.
     pub fn convert(&mut self, output: &TrackerOutput) -> Converted {
-        match output {
+        let c = match output {
             TrackerOutput::Single(target) => self.single(target),
             TrackerOutput::Multi(out) => self.multi(out),
-        }
+        };
+        self.max_id = self.max_id.max(self.next_track_id - 1);
+        c
+    }
+
+    /// The highest track id published so far (or the base).
+    pub fn max_track_id(&self) -> u64 {
+        self.max_id
     }
 
     /// Multi-object: `new` the first frame a track is reported, `update` when a reported track's
@@ -228,7 +253,7 @@ impl EventState {
                     .and_then(|v| v.as_str().map(str::to_string))
                     .unwrap_or_default();
                 TrackJson {
-                    id: t.id,
+                    id: self.id_base + t.id,
                     class: self.class_name(Some(t.class)),
                     bbox: xywh(&t.bbox),
                     score: Some(t.score),
@@ -237,6 +262,9 @@ impl EventState {
                 }
             })
             .collect();
+        if let Some(m) = tracks.iter().map(|t| t.id).max() {
+            self.max_id = self.max_id.max(m);
+        }
         for t in &tracks {
             let kind = match self.announced.insert(t.id, t.clone()) {
                 None => "new",
@@ -257,7 +285,7 @@ impl EventState {
             transitions.push((kind, m));
         }
         for e in &out.ended {
-            if let Some(last) = self.announced.remove(&e.id) {
+            if let Some(last) = self.announced.remove(&(self.id_base + e.id)) {
                 let mut m = Map::new();
                 let last = TrackJson {
                     bbox: xywh(&e.last_bbox),
@@ -393,7 +421,7 @@ mod tests {
 
     fn log(cap: usize) -> EventLog {
         let (g, _) = broadcast::channel(8);
-        EventLog::new("s", cap, 4, g)
+        EventLog::new("s", cap, 4, g, 1, None)
     }
 
     fn publish(log: &EventLog, n: usize) {
@@ -440,7 +468,7 @@ mod tests {
 
     #[test]
     fn single_target_transitions() {
-        let mut st = EventState::new(vec!["drone".into()]);
+        let mut st = EventState::new(vec!["drone".into()], 0);
         let absent = TrackerOutput::Single(TargetResult::absent());
         let seen = TrackerOutput::Single(TargetResult {
             bbox: Some(BBox::from_xywh(1.0, 2.0, 3.0, 4.0)),
@@ -472,7 +500,7 @@ mod tests {
     #[test]
     fn multi_object_new_update_and_end() {
         use crate::track::{EndReason, EndedTrack, MultiOutput, Track, TrackState};
-        let mut st = EventState::new(vec!["drone".into(), "bird".into()]);
+        let mut st = EventState::new(vec!["drone".into(), "bird".into()], 0);
         let track = |id, class| Track {
             id,
             bbox: BBox::from_xywh(id as f64, 0.0, 5.0, 5.0),

@@ -13,9 +13,10 @@ pub mod error;
 pub mod events;
 pub mod ingest;
 pub mod metrics;
+pub mod policy;
 pub mod routes;
-pub mod source_url;
 pub mod sources;
+pub mod state;
 pub mod streams;
 pub mod subscribe;
 pub mod web;
@@ -79,6 +80,10 @@ pub struct App {
     pub sockets: AtomicUsize,
     pub sockets_closed: tokio::sync::Notify,
     pub default_detector: std::sync::Mutex<DefaultDetector>,
+    /// What clients may name (sources, detectors, origins).
+    pub policy: policy::Policy,
+    /// Saved streams (`server.state_dir`), if kept.
+    pub state: Option<Arc<state::StateDir>>,
 }
 
 /// Counts an open WebSocket while alive.
@@ -102,14 +107,26 @@ impl Drop for SocketGuard {
 }
 
 impl App {
-    pub fn new(config: Config) -> Arc<Self> {
+    /// `Err` when `[server]` allow-lists do not parse.
+    pub fn new(config: Config) -> anyhow::Result<Arc<Self>> {
+        let policy = policy::Policy::from_config(&config).map_err(anyhow::Error::msg)?;
+        let state = match config.server.state_dir.as_str() {
+            "" => None,
+            dir => Some(Arc::new(
+                state::StateDir::open(std::path::Path::new(dir)).with_context(|| {
+                    format!("cannot use {dir} for saved streams (server.state_dir)")
+                })?,
+            )),
+        };
         let workers = config.server.worker_count();
         let metrics = Metrics::new();
         metrics.workers.set(workers as i64);
         let (global, _) = broadcast::channel(config.server.subscriber_buffer.max(1));
         metrics.subscribers.with_label_values(&["_all"]);
         metrics.lagged_messages.with_label_values(&["_all"]);
-        Arc::new(Self {
+        Ok(Arc::new(Self {
+            policy,
+            state,
             tokens: config.server.tokens(),
             streams: RwLock::new(BTreeMap::new()),
             pool: Arc::new(Semaphore::new(workers)),
@@ -130,7 +147,7 @@ impl App {
                 },
             ),
             config,
-        })
+        }))
     }
 
     /// Loads `server.default_detector` once so the first stream does not wait for the model and
@@ -227,11 +244,78 @@ impl App {
 /// Creates a stream from its definition (see [`streams::create`]) and starts its server-side
 /// source, if it names one. The HTTP API and `uavtrack serve --stream` both come here.
 pub async fn create_stream(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, error::ApiError> {
-    let stream = streams::create(app, body).await?;
+    create_stream_as(app, body, streams::Creation::default()).await
+}
+
+/// [`create_stream`] for the config's own streams and restored ones.
+pub async fn create_stream_as(
+    app: &Arc<App>,
+    body: &Value,
+    creation: streams::Creation,
+) -> Result<Arc<Stream>, error::ApiError> {
+    let stream = streams::create(app, body, creation).await?;
     if stream.spec.source.is_some() {
         tokio::spawn(sources::run(app.clone(), stream.clone()));
     }
     Ok(stream)
+}
+
+/// Starts the config's `[[streams]]` (an error stops the start: the operator's config is wrong)
+/// and the streams saved in `server.state_dir` (one that cannot be created again is logged and
+/// skipped, its file kept). Each continues its seq and track ids from its saved marks.
+async fn start_saved_streams(app: &Arc<App>) -> anyhow::Result<()> {
+    let saved: BTreeMap<String, state::SavedStream> = app
+        .state
+        .as_ref()
+        .map(|s| s.load_all())
+        .unwrap_or_default()
+        .into_iter()
+        .map(|s| (s.id.clone(), s))
+        .collect();
+    let resume = |id: &str| {
+        saved.get(id).map(|s| streams::Resume {
+            next_seq: s.next_seq,
+            next_track_id: s.next_track_id,
+        })
+    };
+    let mut declared = std::collections::BTreeSet::new();
+    for (i, body) in app.config.streams.iter().enumerate() {
+        let id = body.get("id").and_then(Value::as_str).map(str::to_string);
+        let creation = streams::Creation {
+            declared: true,
+            resume: id.as_deref().and_then(resume),
+        };
+        let stream = create_stream_as(app, body, creation)
+            .await
+            .map_err(|e| anyhow::anyhow!("streams[{i}] of the config: {}", e.message))?;
+        declared.insert(stream.id().to_string());
+    }
+    let mut highest_auto = 0;
+    for (id, s) in &saved {
+        if let Some(n) = id.strip_prefix('s').and_then(|n| n.parse::<u64>().ok()) {
+            highest_auto = highest_auto.max(n);
+        }
+        if declared.contains(id) || s.declared {
+            // Declared streams come from the config alone (one removed from it stays removed).
+            continue;
+        }
+        let creation = streams::Creation {
+            declared: false,
+            resume: resume(id),
+        };
+        match create_stream_as(app, &s.definition, creation).await {
+            Ok(_) => tracing::info!(stream = %id, next_seq = s.next_seq, "saved stream restored"),
+            Err(e) => tracing::error!(
+                stream = %id,
+                error = %e,
+                "a saved stream cannot be created again (its file is kept); fix the config or delete it"
+            ),
+        }
+    }
+    // Generated ids (s1, s2, ...) go on after the restored ones.
+    app.next_stream
+        .fetch_max(highest_auto + 1, std::sync::atomic::Ordering::SeqCst);
+    Ok(())
 }
 
 pub async fn wait_until<T>(rx: &mut watch::Receiver<T>, f: impl FnMut(&T) -> bool) {
@@ -270,17 +354,31 @@ impl Server {
                     .with_context(|| format!("cannot listen on {b} (server.metrics_bind)"))?,
             ),
         };
-        let app = App::new(config);
+        let app = App::new(config)?;
+        let addr = listener.local_addr()?;
         if app.tokens.is_empty() {
+            if !addr.ip().is_loopback() && !app.config.server.auth.allow_public_bind_without_tokens
+            {
+                anyhow::bail!(
+                    "refusing to serve on {addr} without bearer tokens: anyone who can reach it could \
+                     create streams and read every track. Set server.auth.tokens or the {} variable, \
+                     bind a loopback address, or set server.auth.allow_public_bind_without_tokens = true",
+                    if app.config.server.auth.tokens_env.is_empty() {
+                        "tokens_env"
+                    } else {
+                        app.config.server.auth.tokens_env.as_str()
+                    }
+                );
+            }
             tracing::warn!(
                 "no bearer tokens configured (server.auth): /v1 is open to anyone who can connect"
             );
         }
-        let addr = listener.local_addr()?;
         let metrics_addr = metrics_listener
             .as_ref()
             .map(|l| l.local_addr())
             .transpose()?;
+        start_saved_streams(&app).await?;
         let (stop, stop_rx) = watch::channel(false);
         let loader = app.clone();
         tokio::spawn(async move { loader.load_default_detector().await });

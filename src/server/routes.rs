@@ -71,12 +71,61 @@ pub fn router(app: Arc<App>) -> Router {
             timeout,
         ))
         .layer(middleware::from_fn(json_errors))
+        .layer(middleware::from_fn_with_state(app.clone(), check_origin))
         .layer(middleware::from_fn_with_state(app.clone(), track_requests))
         .layer(TraceLayer::new_for_http().make_span_with(|req: &Request| {
             // The path only: a query may hold an access token, which must never be logged.
             tracing::info_span!("http", method = %req.method(), path = %req.uri().path())
         }))
+        .layer(cors(&app))
         .with_state(app)
+}
+
+/// CORS answers (preflights included) for `server.allowed_origins`; no CORS headers for any
+/// other origin, so browsers keep other sites' pages from reading the API.
+fn cors(app: &App) -> tower_http::cors::CorsLayer {
+    use tower_http::cors::{AllowOrigin, CorsLayer};
+    let origins: Vec<HeaderValue> = app
+        .policy
+        .cross_origins()
+        .iter()
+        .filter_map(|o| HeaderValue::from_str(o).ok())
+        .collect();
+    CorsLayer::new()
+        .allow_origin(AllowOrigin::list(origins))
+        .allow_methods([
+            axum::http::Method::GET,
+            axum::http::Method::POST,
+            axum::http::Method::DELETE,
+        ])
+        .allow_headers(tower_http::cors::Any)
+        .expose_headers([header::LOCATION, header::RETRY_AFTER])
+}
+
+/// Refuses (403) a request whose `Origin` is neither the service's own page nor one of
+/// `server.allowed_origins`: a web page of another site must not drive the API or subscribe
+/// to tracks through the operator's browser (WebSocket handshakes are not covered by CORS).
+async fn check_origin(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    let Some(origin) = req.headers().get(header::ORIGIN) else {
+        return next.run(req).await;
+    };
+    let host = req
+        .headers()
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok());
+    let allowed = origin
+        .to_str()
+        .is_ok_and(|o| app.policy.origin_allowed(o, host));
+    if allowed {
+        next.run(req).await
+    } else {
+        ApiError::new(
+            StatusCode::FORBIDDEN,
+            "origin_not_allowed",
+            "requests from this page's origin are not allowed (server.allowed_origins)",
+        )
+        .into_response()
+    }
 }
 
 fn metrics_routes(app: &Arc<App>) -> Router<Arc<App>> {

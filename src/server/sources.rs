@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Map, Value, json};
 
-use super::source_url::is_live;
+use super::policy::is_live;
 use super::streams::{Incoming, Pace, SourceStatus, Stream};
 use super::{App, Phase};
 use crate::source::{self, FrameSource, KillHandle, VideoSource};
@@ -106,7 +106,7 @@ fn pass(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Handle) -
     let spec = stream.spec.source.as_ref().expect("a stream with a source");
     let kill = KillHandle::new();
     let _watchdog = Watchdog::start(app, stream, handle, kill.clone());
-    let mut src = match open(&spec.url, app, &kill) {
+    let mut src = match open(&spec.open_as, app, &kill) {
         Ok(s) => s,
         // Killed by the watchdog while probing.
         Err(_) if stopped(app, stream) => return PassEnd::Stopped,

@@ -6,8 +6,25 @@ use std::path::{Path, PathBuf};
 use uavtrack::config::Config;
 use uavtrack::server::Server;
 
-/// Starts a server on 127.0.0.1:0 with the defaults and `sets` (`--set` syntax).
+/// Starts a server on 127.0.0.1:0 with the defaults and `sets` (`--set` syntax). Sources and
+/// replay folders are allowed under the temp folder (the tests' fixtures) and the shared data,
+/// and live URLs on 127.0.0.1 (the tests' fake cameras); `start_strict` allows none.
 pub async fn start(sets: &[&str]) -> Server {
+    let roots = [std::env::temp_dir(), uavtrack::config::shared_dir()]
+        .iter()
+        .map(|p| format!("{:?}", p.display().to_string()))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut all: Vec<String> = vec![
+        format!("server.sources.allowed_roots=[{roots}]"),
+        "server.sources.allowed_urls=[\"http://127.0.0.1\", \"tcp://127.0.0.1\"]".into(),
+    ];
+    all.extend(sets.iter().map(|s| s.to_string()));
+    start_strict(&all.iter().map(String::as_str).collect::<Vec<_>>()).await
+}
+
+/// Starts a server on 127.0.0.1:0 with the shipped allow-lists (nothing allowed) and `sets`.
+pub async fn start_strict(sets: &[&str]) -> Server {
     let mut all: Vec<String> = vec![
         "server.bind=\"127.0.0.1:0\"".into(),
         "server.auth.tokens_env=\"\"".into(),

@@ -313,15 +313,21 @@ fn build_session(
         .map_err(|e| format!("ONNX Runtime cannot load the model: {e}"))
 }
 
-/// Finds the model a `--detector` value names: an existing file, else `NAME.onnx` in each of
+/// Finds the model a `--detector` value names: a path to a file, or a NAME: `NAME.onnx` in each of
 /// the models folders (the configured one, the source tree's `models/`, `../shared/models/*/`).
 pub fn resolve_model(spec: &str, config: &OnnxConfig) -> Result<PathBuf, DetectError> {
     let p = Path::new(spec);
-    if p.is_file() {
+    // A bare NAME is looked up in the model folders only (the service lets clients name models
+    // this way), never as a file of the working directory.
+    let is_name = p.components().count() == 1 && p.extension().is_none();
+    if !is_name && p.is_file() {
         return Ok(p.to_path_buf());
     }
-    let mut looked = vec![p.to_path_buf()];
-    let is_name = p.components().count() == 1 && p.extension().is_none();
+    let mut looked = if is_name {
+        vec![]
+    } else {
+        vec![p.to_path_buf()]
+    };
     if is_name {
         for dir in config.model_dirs() {
             let c = dir.join(format!("{spec}.onnx"));

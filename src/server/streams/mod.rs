@@ -12,7 +12,7 @@ mod spec;
 mod view;
 mod worker;
 
-pub use self::lifecycle::{create, delete, list};
+pub use self::lifecycle::{Creation, Resume, create, delete, list};
 pub use self::spec::{Pace, STREAM_KEYS, SourceSpec, StreamSpec, parse_spec};
 
 use std::collections::VecDeque;
@@ -109,6 +109,8 @@ pub struct Stream {
     idle: Notify,
     pub ingest: Mutex<IngestState>,
     pub events: EventLog,
+    /// Its saved state (`server.state_dir`), if the service keeps one.
+    pub persisted: Option<Arc<super::state::Persisted>>,
     pub source_status: Mutex<Option<SourceStatus>>,
     pub latest: Mutex<Option<Arc<Frame>>>,
     pub last_frame_id: AtomicU64,

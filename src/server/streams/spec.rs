@@ -26,6 +26,10 @@ pub const STREAM_KEYS: &[&str] = &[
     "fps",
 ];
 
+/// Config sections a stream definition may not override: `server` (the service), `source`
+/// (the ffmpeg and ffprobe programs it runs) and `onnx` (model folders, execution provider).
+pub const OPERATOR_SECTIONS: &[&str] = &["server", "source", "onnx", "streams"];
+
 /// How a server-side source is paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pace {
@@ -37,7 +41,10 @@ pub enum Pace {
 
 #[derive(Debug, Clone)]
 pub struct SourceSpec {
+    /// As the client wrote it (shown back).
     pub url: String,
+    /// What the server opens: the URL, or the path resolved when it was allowed.
+    pub open_as: String,
     pub pace: Pace,
     pub looped: bool,
     pub fps: Option<f64>,
@@ -62,7 +69,9 @@ fn valid_id(id: &str) -> bool {
 }
 
 /// Parses and checks a stream definition (`POST /v1/streams` body) against the base config.
-pub fn parse_spec(app: &App, body: &Value) -> Result<StreamSpec, ApiError> {
+/// `trusted`: the operator's own (`[[streams]]` of the config), whose sources and detectors the
+/// allow-lists do not restrict.
+pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, ApiError> {
     let obj = body
         .as_object()
         .ok_or_else(|| ApiError::bad_request("bad_json", "a stream definition is a JSON object"))?;
@@ -92,16 +101,35 @@ pub fn parse_spec(app: &App, body: &Value) -> Result<StreamSpec, ApiError> {
         None => format!("s{}", app.next_stream.fetch_add(1, Ordering::SeqCst)),
     };
     let name = string("name")?.unwrap_or_else(|| id.clone());
+    // Replay detectors read DIR/NAME.txt: a name is one file stem, never a path.
+    if name.is_empty()
+        || name.len() > 256
+        || name == "."
+        || name == ".."
+        || name.contains(['/', '\\', '\0'])
+    {
+        return Err(ApiError::bad_request(
+            "bad_field",
+            "`name` must be 1-256 characters, without / or \\, and not . or ..",
+        ));
+    }
     // Overrides: `config` (sections or dotted keys), then the shorthand fields.
     let mut overrides = toml::Table::new();
     match obj.get("config") {
         None | Some(Value::Null) => {}
         Some(Value::Object(map)) => {
             for (k, v) in map {
-                if k == "server" || k.starts_with("server.") {
+                // The service's own settings, and those that name programs, models or folders
+                // on the server, are the operator's.
+                if let Some(section) = OPERATOR_SECTIONS
+                    .iter()
+                    .find(|s| k == *s || k.starts_with(&format!("{s}.")))
+                {
                     return Err(ApiError::bad_request(
                         "bad_field",
-                        "`config.server` cannot be set per stream (it is the service's own config)",
+                        format!(
+                            "`config.{section}` cannot be set per stream (it is the operator's: the service's own config)"
+                        ),
                     ));
                 }
                 let v = toml::Value::try_from(v).map_err(|e| {
@@ -171,7 +199,7 @@ pub fn parse_spec(app: &App, body: &Value) -> Result<StreamSpec, ApiError> {
                 "`detector` is required (no server.default_detector is configured), e.g. \"replay:DIR\"",
             )
         })?;
-    DetectorSpec::from_str(&detector)
+    let detector_spec = DetectorSpec::from_str(&detector)
         .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
     let source = match string("source")? {
         None => {
@@ -216,14 +244,30 @@ pub fn parse_spec(app: &App, body: &Value) -> Result<StreamSpec, ApiError> {
                         })?,
                 ),
             };
-            crate::server::source_url::check_url(&url)?;
+            crate::server::policy::check_scheme(&url)?;
             Some(SourceSpec {
                 url,
+                open_as: String::new(),
                 pace,
                 looped,
                 fps,
             })
         }
+    };
+    // Permission last, once the definition is well formed.
+    if !trusted {
+        app.policy.detector(&detector, &detector_spec)?;
+    }
+    let source = match source {
+        Some(s) if trusted => Some(SourceSpec {
+            open_as: s.url.clone(),
+            ..s
+        }),
+        Some(s) => Some(SourceSpec {
+            open_as: app.policy.source(&s.url)?,
+            ..s
+        }),
+        None => None,
     };
     Ok(StreamSpec {
         id,

@@ -57,6 +57,9 @@ pub(super) async fn run_worker(
                 pipeline = Some(p);
                 let t0 = Instant::now();
                 let conv_out = conv.convert(&result.output);
+                if let Some(p) = &stream.persisted {
+                    p.reserve_track_id(conv.max_track_id());
+                }
                 *stream.target_present.lock().expect("target lock") =
                     Some(conv_out.active_tracks > 0);
                 for (kind, body) in conv_out.transitions {
@@ -183,7 +186,8 @@ pub(super) async fn run_worker(
                 match tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2)).await {
                     Ok(Ok((p, names))) => {
                         pipeline = Some(p);
-                        conv = EventState::new(names);
+                        // Ids go on after the old tracker's, never repeating.
+                        conv = EventState::new(names, conv.max_track_id());
                         *stream.failed.lock().expect("failed lock") = None;
                     }
                     _ => {
@@ -248,13 +252,19 @@ mod tests {
     async fn a_panicked_pipeline_is_rebuilt_and_a_failed_rebuild_fails_the_stream_once() {
         let dets = tempfile::tempdir().unwrap();
         std::fs::write(dets.path().join("s.txt"), "").unwrap();
-        let app = App::new(Config::defaults());
+        let sets = [format!(
+            "server.sources.allowed_roots=[{:?}]",
+            dets.path().display().to_string()
+        )];
+        let app = App::new(Config::load(None, &sets).unwrap()).unwrap();
         let body = json!({
             "id": "s",
             "tracker": PANICS_ON_2_AND_4,
             "detector": format!("replay:{}", dets.path().display()),
         });
-        let stream = streams::create(&app, &body).await.unwrap();
+        let stream = streams::create(&app, &body, streams::Creation::default())
+            .await
+            .unwrap();
         for n in 0..2 {
             assert!(send(&app, &stream, n).await.unwrap().is_ok(), "frame {n}");
         }
