@@ -15,8 +15,18 @@ use futures_util::StreamExt;
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
+/// A server process, killed when dropped (also when an assertion fails mid-test).
+struct Served(Child);
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// `uavtrack serve` on a free loopback port; its base URL once it listens.
-fn serve(args: &[String]) -> (Child, String) {
+fn serve(args: &[String]) -> (Served, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
         .args(["serve", "--bind", "127.0.0.1:0"])
         .args(args)
@@ -42,12 +52,12 @@ fn serve(args: &[String]) -> (Child, String) {
     };
     // Keep draining stderr so the child never blocks on a full pipe.
     std::thread::spawn(move || while rx.recv().is_ok() {});
-    (child, base)
+    (Served(child), base)
 }
 
-fn kill_hard(child: &mut Child) {
-    child.kill().unwrap(); // SIGKILL: no shutdown code runs
-    child.wait().unwrap();
+fn kill_hard(served: &mut Served) {
+    served.0.kill().unwrap(); // SIGKILL: no shutdown code runs
+    served.0.wait().unwrap();
 }
 
 async fn next_json(

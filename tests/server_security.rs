@@ -314,3 +314,106 @@ async fn tokens_never_come_back_in_answers_or_metrics() {
     }
     server.shutdown().await.unwrap();
 }
+
+/// Whether `tool` runs; when not, `SKIPPED` (a failure under `CI=true`: setup.sh installs it).
+fn have(tool: &str) -> bool {
+    let ok = std::process::Command::new(tool)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+        || std::process::Command::new(tool)
+            .arg("version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if !ok {
+        let message = format!("{tool} not found (bash scripts/setup.sh installs it)");
+        if std::env::var("CI").is_ok_and(|v| v == "true") {
+            panic!("{message}, and CI=true forbids skipping");
+        }
+        eprintln!("SKIPPED: {message}");
+    }
+    ok
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_serves_https_to_a_real_client_and_plain_http_gets_nothing() {
+    if !have("openssl") || !have("curl") {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (cert, key) = (tmp.path().join("cert.pem"), tmp.path().join("key.pem"));
+    let made = std::process::Command::new("openssl")
+        .args([
+            "req",
+            "-x509",
+            "-newkey",
+            "ec",
+            "-pkeyopt",
+            "ec_paramgen_curve:prime256v1",
+        ])
+        .args(["-nodes", "-days", "1", "-subj", "/CN=127.0.0.1"])
+        .args(["-addext", "subjectAltName=IP:127.0.0.1"])
+        .arg("-keyout")
+        .arg(&key)
+        .arg("-out")
+        .arg(&cert)
+        .output()
+        .unwrap();
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let sets = [
+        format!("server.tls.cert_path={:?}", cert.display().to_string()),
+        format!("server.tls.key_path={:?}", key.display().to_string()),
+    ];
+    let server = start(&sets.iter().map(String::as_str).collect::<Vec<_>>()).await;
+    let base = server.url();
+    assert!(base.starts_with("https://"), "{base}");
+    let curl = |args: Vec<String>| {
+        std::process::Command::new("curl")
+            .args(["-s", "--max-time", "10"])
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let (cert_s, base_s) = (cert.display().to_string(), base.clone());
+    let ok = tokio::task::spawn_blocking(move || {
+        curl(vec!["--cacert".into(), cert_s, format!("{base_s}/healthz")])
+    })
+    .await
+    .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert_eq!(
+        serde_json::from_slice::<Value>(&ok.stdout).unwrap()["status"],
+        "ok"
+    );
+    // The certificate is checked: without it, curl refuses; plain HTTP gets no answer.
+    let base_s = base.clone();
+    let untrusted = tokio::task::spawn_blocking(move || curl(vec![format!("{base_s}/healthz")]))
+        .await
+        .unwrap();
+    assert!(!untrusted.status.success());
+    let plain = base.replacen("https://", "http://", 1);
+    let r = reqwest::Client::new()
+        .get(format!("{plain}/healthz"))
+        .timeout(Duration::from_secs(5))
+        .send()
+        .await;
+    assert!(r.is_err() || !r.unwrap().status().is_success());
+    server.shutdown().await.unwrap();
+    // Half a TLS config is a config error.
+    let half = Config::load(
+        None,
+        &[format!(
+            "server.tls.cert_path={:?}",
+            cert.display().to_string()
+        )],
+    );
+    assert!(half.is_err());
+}

@@ -16,9 +16,18 @@ pub struct ServerConfig {
     pub allowed_detectors: Vec<String>,
     pub allowed_origins: Vec<String>,
     pub state_dir: String,
+    pub tls: TlsConfig,
     pub auth: AuthConfig,
     pub limits: LimitsConfig,
     pub sources: SourcesConfig,
+}
+
+/// HTTPS on `bind` (both paths set) or plain HTTP (both empty).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    pub cert_path: String,
+    pub key_path: String,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -78,6 +87,12 @@ impl ServerConfig {
                 ))
             }
         };
+        if self.tls.cert_path.is_empty() != self.tls.key_path.is_empty() {
+            return Err((
+                "tls".to_string(),
+                "set both cert_path and key_path (HTTPS) or neither (HTTP)".to_string(),
+            ));
+        }
         positive("request_timeout_s", self.request_timeout_s)?;
         positive("shutdown_grace_s", self.shutdown_grace_s)?;
         positive("sources.backoff_initial_s", self.sources.backoff_initial_s)?;

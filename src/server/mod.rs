@@ -322,10 +322,36 @@ pub async fn wait_until<T>(rx: &mut watch::Receiver<T>, f: impl FnMut(&T) -> boo
     let _ = rx.wait_for(f).await;
 }
 
+/// The rustls config of `server.tls`, or `None` for plain HTTP.
+async fn load_tls(
+    tls: &config::TlsConfig,
+) -> anyhow::Result<Option<axum_server::tls_rustls::RustlsConfig>> {
+    if tls.cert_path.is_empty() {
+        return Ok(None);
+    }
+    // One process-wide provider; a second install is a harmless error. ring, not rustls's
+    // preferred aws-lc-rs (post-quantum key exchange), because aws-lc-rs needs cmake and a
+    // longer C build on every machine that builds uavtrack.
+    #[allow(deprecated)]
+    let provider = rustls::crypto::ring::default_provider();
+    let _ = provider.install_default();
+    axum_server::tls_rustls::RustlsConfig::from_pem_file(&tls.cert_path, &tls.key_path)
+        .await
+        .map(Some)
+        .with_context(|| {
+            format!(
+                "cannot load the TLS certificate {} and key {} (server.tls)",
+                tls.cert_path, tls.key_path
+            )
+        })
+}
+
 /// A running service (used by `uavtrack serve` and by tests).
 pub struct Server {
     pub addr: SocketAddr,
     pub metrics_addr: Option<SocketAddr>,
+    /// Serving HTTPS (`server.tls`).
+    pub https: bool,
     pub app: Arc<App>,
     stop: watch::Sender<bool>,
     task: tokio::task::JoinHandle<anyhow::Result<()>>,
@@ -378,6 +404,8 @@ impl Server {
             .as_ref()
             .map(|l| l.local_addr())
             .transpose()?;
+        let tls = load_tls(&app.config.server.tls).await?;
+        let https = tls.is_some();
         start_saved_streams(&app).await?;
         let (stop, stop_rx) = watch::channel(false);
         let loader = app.clone();
@@ -398,18 +426,33 @@ impl Server {
                 });
             }
             let app3 = app2.clone();
-            axum::serve(
-                listener,
-                router.into_make_service_with_connect_info::<SocketAddr>(),
-            )
-            .with_graceful_shutdown(async move {
+            // New frames are refused from here; accepted ones finish, then the listener
+            // closes and open requests finish.
+            let drained = async move {
                 let _ = stop_main.wait_for(|s| *s).await;
-                // New frames are refused from here; accepted ones finish, then the listener
-                // closes and open requests finish.
                 app3.drain().await;
-            })
-            .await
-            .context("server failed")?;
+            };
+            let service = router.into_make_service_with_connect_info::<SocketAddr>();
+            match tls {
+                None => axum::serve(listener, service)
+                    .with_graceful_shutdown(drained)
+                    .await
+                    .context("server failed")?,
+                Some(tls) => {
+                    let handle = axum_server::Handle::new();
+                    let h = handle.clone();
+                    let grace = Duration::from_secs_f64(app2.config.server.shutdown_grace_s);
+                    tokio::spawn(async move {
+                        drained.await;
+                        h.graceful_shutdown(Some(grace));
+                    });
+                    axum_server::from_tcp_rustls(listener.into_std()?, tls)?
+                        .handle(handle)
+                        .serve(service)
+                        .await
+                        .context("server failed")?
+                }
+            }
             // Upgraded sockets run outside the server's connection tracking: wait for their
             // close frames (bounded).
             let wait = async {
@@ -428,6 +471,7 @@ impl Server {
         Ok(Self {
             addr,
             metrics_addr,
+            https,
             app,
             stop,
             task,
@@ -448,6 +492,7 @@ impl Server {
     }
 
     pub fn url(&self) -> String {
-        format!("http://{}", self.addr)
+        let scheme = if self.https { "https" } else { "http" };
+        format!("{scheme}://{}", self.addr)
     }
 }
