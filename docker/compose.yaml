@@ -12,7 +12,8 @@ services:
     # start unless told it may: here the port is published on the host's loopback only. Set
     # UAVTRACK_TOKENS (and drop the opt-in) before publishing it anywhere else.
     command: ["serve", "--bind", "0.0.0.0:8080", "--demo", "--demo-dir", "/tmp/demo",
-              "--set", "server.auth.allow_public_bind_without_tokens=true"]
+              "--set", "server.auth.allow_public_bind_without_tokens=true",
+              "--set", "server.state_dir=\"/var/lib/uavtrack/state\""]
     environment:
       RUST_LOG: info
       # UAVTRACK_TOKENS: "change-me"

@@ -144,7 +144,7 @@ fn dockerfile_build_stage_has_what_cargo_needs() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dockerfile = std::fs::read_to_string(docker("Dockerfile")).unwrap();
     let ctx = tempfile::tempdir().unwrap();
-    for src in stage_copies(&dockerfile, "rust:") {
+    for src in stage_copies(&dockerfile, "${RUST_IMAGE}") {
         let (from, to) = (root.join(&src), ctx.path().join(&src));
         std::fs::create_dir_all(to.parent().unwrap()).unwrap();
         let ok = Command::new("cp")
@@ -182,9 +182,10 @@ fn dockerfile_build_stage_has_what_cargo_needs() {
         version(&dockerfile, "ARG ORT_VERSION="),
         version(&setup, "ORT_WHEEL=\"onnxruntime==")
     );
-    // The default detector's folder: copied where the command points onnx.models_dir.
+    // The default detector's folder: copied where the default onnx.models_dir ("models",
+    // relative to the working directory) finds it, whatever command a compose file runs.
     assert!(dockerfile.contains("COPY models /opt/uavtrack/models"));
-    assert!(dockerfile.contains(r#"onnx.models_dir=\"/opt/uavtrack/models\""#));
+    assert!(dockerfile.contains("WORKDIR /opt/uavtrack\n"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -274,4 +275,35 @@ async fn dashboard_metrics_exist_and_a_real_prometheus_scrapes_them() {
         assert_eq!(series["value"][1], "3");
     }
     server.shutdown().await.unwrap();
+}
+
+/// The image is built and run for real (podman, offline: `docker/build_image.sh --smoke
+/// --compose`: /readyz and one frame from the host, then the offline compose file with Prometheus
+/// scraping the service). It needs root, podman, runc and debootstrap and takes 1-3 minutes, so it
+/// runs when `UAVTRACK_IMAGE_TEST=1`; otherwise it says so.
+#[test]
+fn container_image_builds_and_serves() {
+    if std::env::var("UAVTRACK_IMAGE_TEST").as_deref() != Ok("1") {
+        eprintln!(
+            "SKIPPED: the container image test runs with UAVTRACK_IMAGE_TEST=1 (root, podman, runc, debootstrap)"
+        );
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new("bash")
+        .args(["docker/build_image.sh", "--smoke", "--compose"])
+        .current_dir(root)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("\"ready\":true"), "{stdout}");
+    assert!(stdout.contains("\"type\":\"frame\""), "{stdout}");
+    assert!(
+        stdout.contains("uavtrack_frames_processed_total"),
+        "{stdout}"
+    );
 }
