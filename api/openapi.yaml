@@ -429,8 +429,8 @@ components:
                 frames: {type: integer, minimum: 0}
         config:
           type: object
-          description: The stream's effective config sections.
-          required: [pipeline, detector, mdtc, source]
+          description: "The stream's effective config sections a stream may set (the operator's source, onnx and server sections are not shown)."
+          required: [pipeline, detector, mdtc]
         stats:
           type: object
           required: [received, processed, dropped, queued, fps, last_frame_id, subscribers, next_seq]

@@ -64,7 +64,8 @@ impl Stream {
             "error": self.failed.lock().expect("failed lock").clone(),
             "target": target,
             "source": source,
-            "config": {"pipeline": c.pipeline, "detector": c.detector, "mdtc": c.mdtc, "source": c.source},
+            // Only what a stream may set: the operator's programs and folders stay private.
+            "config": {"pipeline": c.pipeline, "detector": c.detector, "mdtc": c.mdtc},
             "stats": {
                 "received": m.frames_received.with_label_values(&[id]).get(),
                 "processed": m.frames_processed.with_label_values(&[id]).get(),
