@@ -4,8 +4,7 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use common::server::*;
@@ -310,46 +309,22 @@ async fn bearer_tokens_guard_v1() {
 fn sigterm_finishes_accepted_frames_flushes_events_and_closes_sockets() {
     let tmp = tempfile::tempdir().unwrap();
     let dets = write_dets(tmp.path(), "clip", 40);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
-        .args([
-            "serve",
-            "--bind",
-            "127.0.0.1:0",
-            "--set",
-            "server.workers=1",
-            "--set",
-            "server.limits.queue_depth=64",
-            "--set",
-            &format!(
-                "server.sources.allowed_roots=[{:?}]",
-                tmp.path().display().to_string()
-            ),
-        ])
-        .env("UAVTRACK_TOKENS", "tok-XYZZY-123")
-        .env("RUST_LOG", "debug")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start uavtrack serve");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    let reader = std::thread::spawn(move || {
-        let mut all = String::new();
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line.clone());
-            all.push_str(&line);
-            all.push('\n');
-        }
-        all
-    });
-    let base = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(30))
-            .expect("the server says where it listens");
-        if let Some(rest) = line.split("serving on ").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_string();
-        }
-    };
+    let args = [
+        "--set".to_string(),
+        "server.workers=1".into(),
+        "--set".into(),
+        "server.limits.queue_depth=64".into(),
+        "--set".into(),
+        format!(
+            "server.sources.allowed_roots=[{:?}]",
+            tmp.path().display().to_string()
+        ),
+    ];
+    let mut server = ServeProcess::start(
+        &args,
+        &[("UAVTRACK_TOKENS", "tok-XYZZY-123"), ("RUST_LOG", "debug")],
+    );
+    let base = server.base.clone();
     let rt = tokio::runtime::Runtime::new().unwrap();
     let (frames, tail, close) = rt.block_on(async {
         let c = reqwest::Client::new();
@@ -375,7 +350,7 @@ fn sigterm_finishes_accepted_frames_flushes_events_and_closes_sockets() {
             assert_eq!(r.status(), 202);
         }
         // SIGTERM while frames are still queued.
-        let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+        let _ = Command::new("kill").args(["-TERM", &server.child.id().to_string()]).status();
         let (mut frames, mut tail, mut close) = (0, Vec::new(), None);
         loop {
             let m = tokio::time::timeout(Duration::from_secs(20), sub.next()).await.expect("no stall");
@@ -398,8 +373,8 @@ fn sigterm_finishes_accepted_frames_flushes_events_and_closes_sockets() {
         }
         (frames, tail, close)
     });
-    let status = child.wait().unwrap();
-    let log = reader.join().unwrap();
+    let status = server.child.wait().unwrap();
+    let log = server.log();
     assert!(status.success(), "exit {status}: {log}");
     assert_eq!(frames, 30, "every accepted frame finished and was sent");
     assert!(

@@ -6,8 +6,6 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use common::server::*;
@@ -15,49 +13,20 @@ use futures_util::StreamExt;
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
 
-/// A server process, killed when dropped (also when an assertion fails mid-test).
-struct Served(Child);
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
+/// `uavtrack serve ARGS` without tokens.
+fn serve(args: &[String]) -> ServeProcess {
+    ServeProcess::start(args, &[("UAVTRACK_TOKENS", "")])
 }
 
-/// `uavtrack serve` on a free loopback port; its base URL once it listens.
-fn serve(args: &[String]) -> (Served, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
-        .args(["serve", "--bind", "127.0.0.1:0"])
-        .args(args)
-        .env("UAVTRACK_TOKENS", "")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start uavtrack serve");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel::<String>();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let base = loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("the server says where it listens");
-        if let Some(rest) = line.split("serving on ").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_string();
-        }
-    };
-    // Keep draining stderr so the child never blocks on a full pipe.
-    std::thread::spawn(move || while rx.recv().is_ok() {});
-    (Served(child), base)
-}
-
-fn kill_hard(served: &mut Served) {
-    served.0.kill().unwrap(); // SIGKILL: no shutdown code runs
-    served.0.wait().unwrap();
+/// The ids `GET /v1/streams` lists.
+async fn stream_ids(c: &reqwest::Client, base: &str) -> Vec<String> {
+    let list = get_json(c, format!("{base}/v1/streams")).await;
+    list["streams"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["id"].as_str().unwrap().to_string())
+        .collect()
 }
 
 async fn next_json(
@@ -127,7 +96,8 @@ fn a_killed_server_comes_back_with_its_streams_sources_seq_and_fresh_track_ids()
     let rt = tokio::runtime::Runtime::new().unwrap();
     let c = reqwest::Client::new();
 
-    let (mut first, base) = serve(&args);
+    let mut first = serve(&args);
+    let base = first.base.clone();
     let (last_seq, max_track, cam_seq, cam_frames) = rt.block_on(async {
         let r = c
             .post(format!("{base}/v1/streams"))
@@ -181,18 +151,12 @@ fn a_killed_server_comes_back_with_its_streams_sources_seq_and_fresh_track_ids()
         let cam_seq = cam["stats"]["next_seq"].as_u64().unwrap_or(0);
         (last_seq, max_track, cam_seq, cam_frames)
     });
-    kill_hard(&mut first);
+    first.kill();
 
-    let (mut second, base) = serve(&args);
+    let mut second = serve(&args);
+    let base = second.base.clone();
     rt.block_on(async {
-        let list = get_json(&c, format!("{base}/v1/streams")).await;
-        let ids: Vec<&str> = list["streams"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|s| s["id"].as_str().unwrap())
-            .collect();
-        assert_eq!(ids, ["cam", "declared", "post"], "{list}");
+        assert_eq!(stream_ids(&c, &base).await, ["cam", "declared", "post"]);
         let post = get_json(&c, format!("{base}/v1/streams/post")).await;
         assert_eq!(post["name"], "clip", "definition restored: {post}");
         // The camera's source runs again, and its messages go on after the old ones.
@@ -252,19 +216,13 @@ fn a_killed_server_comes_back_with_its_streams_sources_seq_and_fresh_track_ids()
             .unwrap();
         assert_eq!(r.status(), 204);
     });
-    kill_hard(&mut second);
-    let (mut third, base) = serve(&args);
+    second.kill();
+    let mut third = serve(&args);
+    let base = third.base.clone();
     rt.block_on(async {
-        let list = get_json(&c, format!("{base}/v1/streams")).await;
-        let ids: Vec<&str> = list["streams"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|s| s["id"].as_str().unwrap())
-            .collect();
-        assert_eq!(ids, ["declared", "post"], "{list}");
+        assert_eq!(stream_ids(&c, &base).await, ["declared", "post"]);
     });
-    kill_hard(&mut third);
+    third.kill();
 }
 
 #[test]
@@ -279,13 +237,13 @@ fn a_corrupt_state_file_is_moved_aside_and_skipped_not_a_crash_loop() {
         "--set".into(),
         "server.default_detector=\"\"".into(),
     ];
-    let (mut child, base) = serve(&args);
+    let mut child = serve(&args);
+    let base = child.base.clone();
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
         let c = reqwest::Client::new();
-        let list = get_json(&c, format!("{base}/v1/streams")).await;
-        assert!(list["streams"].as_array().unwrap().is_empty());
+        assert!(stream_ids(&c, &base).await.is_empty());
     });
-    kill_hard(&mut child);
+    child.kill();
     assert!(state.join("streams/cam.json.corrupt").exists());
 }

@@ -315,29 +315,12 @@ async fn tokens_never_come_back_in_answers_or_metrics() {
     server.shutdown().await.unwrap();
 }
 
-/// Whether `tool` runs; when not, `SKIPPED` (a failure under `CI=true`: setup.sh installs it).
-fn have(tool: &str) -> bool {
-    let ok = std::process::Command::new(tool)
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success())
-        || std::process::Command::new(tool)
-            .arg("version")
-            .output()
-            .is_ok_and(|o| o.status.success());
-    if !ok {
-        let message = format!("{tool} not found (bash scripts/setup.sh installs it)");
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("{message}, and CI=true forbids skipping");
-        }
-        eprintln!("SKIPPED: {message}");
-    }
-    ok
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn tls_serves_https_to_a_real_client_and_plain_http_gets_nothing() {
-    if !have("openssl") || !have("curl") {
+    if !common::have_tools(
+        &[("openssl", "version"), ("curl", "--version")],
+        "openssl/curl not found (bash scripts/setup.sh installs them)",
+    ) {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

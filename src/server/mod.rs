@@ -240,7 +240,6 @@ impl App {
     }
 }
 
-/// Waits until `rx` holds a value for which `f` is true (or its sender is gone).
 /// Creates a stream from its definition (see [`streams::create`]) and starts its server-side
 /// source, if it names one. The HTTP API and `uavtrack serve --stream` both come here.
 pub async fn create_stream(app: &Arc<App>, body: &Value) -> Result<Arc<Stream>, error::ApiError> {
@@ -318,6 +317,7 @@ async fn start_saved_streams(app: &Arc<App>) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Waits until `rx` holds a value for which `f` is true (or its sender is gone).
 pub async fn wait_until<T>(rx: &mut watch::Receiver<T>, f: impl FnMut(&T) -> bool) {
     let _ = rx.wait_for(f).await;
 }

@@ -42,18 +42,26 @@ pub fn shared_path(relative: &str) -> Option<PathBuf> {
 
 /// Whether ffmpeg and ffprobe are on PATH; when not, prints `SKIPPED` (panics under `CI=true`).
 pub fn have_ffmpeg() -> bool {
-    let found = ["ffmpeg", "ffprobe"].iter().all(|p| {
+    have_tools(
+        &[("ffmpeg", "-version"), ("ffprobe", "-version")],
+        "ffmpeg/ffprobe not found on PATH (bash scripts/setup.sh installs them)",
+    )
+}
+
+/// Whether each `(program, version flag)` runs; when not, prints `SKIPPED: {missing}` (panics
+/// under `CI=true`, since `scripts/setup.sh` installs what the tests use).
+pub fn have_tools(tools: &[(&str, &str)], missing: &str) -> bool {
+    let found = tools.iter().all(|(p, flag)| {
         std::process::Command::new(p)
-            .arg("-version")
+            .arg(flag)
             .output()
             .is_ok_and(|o| o.status.success())
     });
     if !found {
-        let message = "ffmpeg/ffprobe not found on PATH (bash scripts/setup.sh installs them)";
         if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("{message}, and CI=true forbids skipping");
+            panic!("{missing}, and CI=true forbids skipping");
         }
-        eprintln!("SKIPPED: {message}");
+        eprintln!("SKIPPED: {missing}");
     }
     found
 }

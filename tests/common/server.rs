@@ -1,7 +1,10 @@
 //! Helpers for tests of the service: an in-process server on 127.0.0.1 with a port chosen by
-//! the OS, replay detections, and small frames.
+//! the OS, the real binary as a child process, replay detections, and small frames.
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
 
 use uavtrack::config::Config;
 use uavtrack::server::Server;
@@ -34,6 +37,75 @@ pub async fn start_strict(sets: &[&str]) -> Server {
     all.extend(sets.iter().map(|s| s.to_string()));
     let config = Config::load(None, &all).expect("test config");
     Server::start(config).await.expect("server starts")
+}
+
+/// `uavtrack serve --bind 127.0.0.1:0 ARGS` as a child process, killed when dropped (also when
+/// an assertion fails mid-test). Its stderr is read to the end, so it never blocks on a full pipe.
+pub struct ServeProcess {
+    pub child: Child,
+    /// Where it listens, from its "serving on URL" line.
+    pub base: String,
+    log: Option<std::thread::JoinHandle<String>>,
+}
+
+impl ServeProcess {
+    /// Starts it with `env` set and waits until it says where it listens.
+    pub fn start(args: &[String], env: &[(&str, &str)]) -> Self {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_uavtrack"));
+        cmd.args(["serve", "--bind", "127.0.0.1:0"])
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let mut child = cmd.spawn().expect("start uavtrack serve");
+        let stderr = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel::<String>();
+        let log = std::thread::spawn(move || {
+            let mut all = String::new();
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let _ = tx.send(line.clone()); // no receiver once the URL is known
+                all.push_str(&line);
+                all.push('\n');
+            }
+            all
+        });
+        let base = loop {
+            let line = rx
+                .recv_timeout(Duration::from_secs(60))
+                .expect("the server says where it listens");
+            if let Some(rest) = line.split("serving on ").nth(1) {
+                break rest.split_whitespace().next().unwrap().to_string();
+            }
+        };
+        Self {
+            child,
+            base,
+            log: Some(log),
+        }
+    }
+
+    /// SIGKILL: no shutdown code runs.
+    pub fn kill(&mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+    }
+
+    /// Everything it wrote to stderr (call once it has exited).
+    pub fn log(&mut self) -> String {
+        self.log
+            .take()
+            .map(|h| h.join().unwrap())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for ServeProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 /// GETs `url` and parses the JSON body (any status).
