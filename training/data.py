@@ -1,10 +1,17 @@
 """Data: decode the IR videos with ffmpeg, cache every labelled frame, build temporal stacks, augment.
 
-Layout of ../shared/data/ir-drone (see its README.md): `train/` and `val/`, each `NAME.mp4` beside
-`NAME.json` whose `objects[t]` lists `{id, cls, box: [x, y, w, h]}` in 0-based pixels.
+Datasets (`DATASETS`): `ir-drone` (thermal, 320x256) and `rgb-drone` (visible light, 640x512,
+cached at half size: its drones are then about as many pixels as the thermal ones, and the model
+runs at 320x256 as the thermal one does). Layout of ../shared/data/<dataset> (see its README.md):
+`train/` and `val/`, each `NAME.mp4` beside `NAME.json` whose `objects[t]` lists
+`{id, cls, box: [x, y, w, h]}` in 0-based pixels.
 
-Cache (git-ignored) under training/.cache/<split>_all/:
-  frames.npy   uint8 [N, H, W] every labelled frame of every video, videos back to back
+Both are cached grey (ffmpeg's luma): the RGB model takes the same temporal grey stack as the
+thermal one, so the pipeline's frame history, the NCC verification and every tracker serve both.
+
+Cache (git-ignored) under training/.cache/<split>_all/ (ir-drone) or .cache/<dataset>/<split>_all/:
+  frames.npy   uint8 [N, H, W] every labelled frame of every video, videos back to back, at the
+               dataset's cache size (boxes scaled alike)
   shifts.npy   float32 [N, 3] (dx, dy, response): phase-correlation translation that maps frame
                t-1 of the same video onto frame t (0 at a video's first frame)
   meta.json    {"items": [[video, t], ...], "boxes": [[[cls, x, y, w, h], ...], ...],
@@ -18,6 +25,7 @@ image) the missing frames are copies of the oldest frame available, so a still i
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -28,16 +36,24 @@ CLASS_INDEX = {c.upper(): i for i, c in enumerate(CLASSES)}
 HISTORY = 2  # previous frames in the input stack
 
 HERE = Path(__file__).resolve().parent
-DEFAULT_DATA = HERE.parent.parent / "shared" / "data" / "ir-drone"
-if not DEFAULT_DATA.exists():  # worktrees live at /work/wt/NAME, shared/ at /work/shared
-    DEFAULT_DATA = Path("/work/shared/data/ir-drone")
+SHARED = Path(os.environ.get("UAVTRACK_SHARED", HERE.parent.parent / "shared"))
+if not SHARED.exists():  # worktrees live at /work/wt/NAME, shared/ at /work/shared
+    SHARED = Path("/work/shared")
+# name -> the size frames are cached (and the model trained) at
+DATASETS = {"ir-drone": (320, 256), "rgb-drone": (320, 256)}
+DEFAULT_DATASET = "ir-drone"
 CACHE = HERE / ".cache"
 
 
+def data_dir(dataset: str) -> Path:
+    return SHARED / "data" / dataset
+
+
 def decode_gray(path: Path, width: int, height: int) -> np.ndarray:
-    """All frames of a video as uint8 [T, H, W] (ffmpeg, grey)."""
+    """All frames of a video as uint8 [T, H, W] (ffmpeg, grey), resized (area) to width x height."""
     raw = subprocess.run(
-        ["ffmpeg", "-v", "error", "-i", str(path), "-f", "rawvideo", "-pix_fmt", "gray", "-"],
+        ["ffmpeg", "-v", "error", "-i", str(path), "-vf", f"scale={width}:{height}:flags=area",
+         "-f", "rawvideo", "-pix_fmt", "gray", "-"],
         check=True, stdout=subprocess.PIPE,
     ).stdout
     n = len(raw) // (width * height)
@@ -58,25 +74,31 @@ def translation(prev: np.ndarray, cur: np.ndarray, window=None) -> tuple[float, 
     return float(dx), float(dy), float(resp)
 
 
-def build_cache(split: str, data: Path = DEFAULT_DATA) -> Path:
+def cache_dir(dataset: str, split: str) -> Path:
+    return CACHE / f"{split}_all" if dataset == "ir-drone" else CACHE / dataset / f"{split}_all"
+
+
+def build_cache(split: str, dataset: str = DEFAULT_DATASET) -> Path:
     import cv2
 
-    out = CACHE / f"{split}_all"
+    out = cache_dir(dataset, split)
     if (out / "meta.json").exists():
         return out
     out.mkdir(parents=True, exist_ok=True)
+    data = data_dir(dataset)
+    width, height = DATASETS[dataset]
     names = split_names(data, split)
     labels = {n: json.loads((data / split / f"{n}.json").read_text()) for n in names}
     total = sum(lab["frames"] for lab in labels.values())
-    first = next(iter(labels.values()))
-    frames = np.lib.format.open_memmap(out / "frames.npy", "w+", np.uint8, (total, first["height"], first["width"]))
+    frames = np.lib.format.open_memmap(out / "frames.npy", "w+", np.uint8, (total, height, width))
     shifts = np.zeros((total, 3), np.float32)
     items, boxes, videos = [], [], []
-    window = cv2.createHanningWindow((first["width"], first["height"]), cv2.CV_32F)
+    window = cv2.createHanningWindow((width, height), cv2.CV_32F)
     k = 0
     for name in names:
         lab = labels[name]
-        video = decode_gray(data / split / f"{name}.mp4", lab["width"], lab["height"])
+        sx, sy = width / lab["width"], height / lab["height"]
+        video = decode_gray(data / split / f"{name}.mp4", width, height)
         n = min(lab["frames"], len(video))  # ignore the unlabelled tail
         videos.append([name, lab["class"], k, n])
         for t in range(n):
@@ -84,7 +106,8 @@ def build_cache(split: str, data: Path = DEFAULT_DATA) -> Path:
             if t:
                 shifts[k] = translation(video[t - 1], video[t], window)
             items.append([name, t])
-            boxes.append([[CLASS_INDEX[o["cls"]], *map(float, o["box"])] for o in lab["objects"][t]])
+            boxes.append([[CLASS_INDEX[o["cls"]], o["box"][0] * sx, o["box"][1] * sy, o["box"][2] * sx,
+                           o["box"][3] * sy] for o in lab["objects"][t]])
             k += 1
     frames.flush()
     del frames
@@ -97,8 +120,8 @@ class FrameSet:
     """Cached frames of one split: `frames[i]` uint8 [H, W], `boxes[i]` float32 [n, 5] (cls,x,y,w,h),
     `start[i]` the index of the first frame of i's video, `shifts[i]` (dx, dy, response) from i-1."""
 
-    def __init__(self, split: str, data: Path = DEFAULT_DATA):
-        d = build_cache(split, data)
+    def __init__(self, split: str, dataset: str = DEFAULT_DATASET):
+        d = build_cache(split, dataset)
         meta = json.loads((d / "meta.json").read_text())
         n = meta.get("n", len(meta["items"]))
         self.frames = np.load(d / "frames.npy", mmap_mode="r")[:n]
@@ -262,7 +285,7 @@ if __name__ == "__main__":
     import argparse
 
     ap = argparse.ArgumentParser(description="decode the videos into training/.cache")
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--data", default=DEFAULT_DATASET, choices=sorted(DATASETS))
     a = ap.parse_args()
     for split in ("train", "val"):
         d = build_cache(split, a.data)

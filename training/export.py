@@ -21,8 +21,37 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from data import CLASSES, HISTORY, FrameSet, letterbox
+from data import CLASSES, DEFAULT_DATASET, HISTORY, FrameSet, letterbox
 from model import MAX_STRIDE, Export, fuse_space_to_depth, load
+
+DESCRIPTIONS = {
+    "ir-drone": "uavdet_ir: thermal drone/bird/airplane/helicopter detector",
+    "rgb-drone": "uavdet_rgb: visible-light drone/bird/airplane/helicopter detector (grey temporal input)",
+}
+
+
+def weights_to_fp16(m: onnx.ModelProto, min_elements: int = 64) -> int:
+    """Store the large float initializers as float16, each behind a Cast back to float: the file
+    halves, and ONNX Runtime folds the Casts when it loads the model, so inference is unchanged
+    (fp32 arithmetic on weights rounded to fp16). Returns how many were converted."""
+    from onnx import helper, numpy_helper
+
+    g = m.graph
+    casts, keep = [], []
+    for init in g.initializer:
+        w = numpy_helper.to_array(init)
+        if init.data_type != onnx.TensorProto.FLOAT or w.size < min_elements:
+            keep.append(init)
+            continue
+        keep.append(numpy_helper.from_array(w.astype(np.float16), init.name + "_fp16"))
+        casts.append(helper.make_node("Cast", [init.name + "_fp16"], [init.name], to=onnx.TensorProto.FLOAT,
+                                      name=init.name + "_cast"))
+    del g.initializer[:]
+    g.initializer.extend(keep)
+    nodes = casts + list(g.node)
+    del g.node[:]
+    g.node.extend(nodes)
+    return len(casts)
 
 
 def main():
@@ -32,10 +61,12 @@ def main():
     ap.add_argument("--opset", type=int, default=17)
     ap.add_argument("--box-bias", type=float, nargs=2, default=(0.0, 0.0), metavar=("BW", "BH"),
                     help="px added to box width/height (fit_box_bias.py)")
+    ap.add_argument("--fp32-weights", action="store_true", help="keep float32 initializers (twice the file)")
     a = ap.parse_args()
     torch.set_num_threads(1)
 
     net = load(a.ckpt, len(CLASSES))
+    dataset = torch.load(a.ckpt, map_location="cpu", weights_only=False).get("arch", {}).get("dataset", DEFAULT_DATASET)
     # the exported graph uses the strided-conv form; the check below compares it with `model`,
     # the net as trained
     model = Export(net, box_bias=a.box_bias).eval()
@@ -51,7 +82,7 @@ def main():
     names = {i: c for i, c in enumerate(CLASSES)}
     for k, v in {"names": str(names), "stride": str(MAX_STRIDE), "imgsz": "[256, 320]",
                  "task": "detect", "history": str(HISTORY),
-                 "box_bias": f"{a.box_bias[0]:.3f},{a.box_bias[1]:.3f}", "description": "uavdet_ir: thermal drone/bird/airplane/helicopter detector",
+                 "box_bias": f"{a.box_bias[0]:.3f},{a.box_bias[1]:.3f}", "description": DESCRIPTIONS[dataset],
                  "license": "MIT OR Apache-2.0"}.items():
         p = m.metadata_props.add()
         p.key, p.value = k, v
@@ -63,11 +94,14 @@ def main():
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     sess = ort.InferenceSession(str(a.out), so, providers=["CPUExecutionProvider"])
-    val = FrameSet("val")
-    worst = 0.0
-    for (w, h), i in [((320, 256), 5), ((320, 256), 3000), ((160, 128), 6000), ((640, 512), 9000), ((256, 192), 12000)]:
-        im, _, _ = letterbox(val.stack(i), w, h)
-        inp = im.transpose(2, 0, 1)[None].astype(np.float32) / 255.0
+    val = FrameSet("val", dataset)
+    checks = [((320, 256), 5), ((320, 256), 3000), ((160, 128), 6000), ((640, 512), 9000), ((256, 192), 12000)]
+    inputs = []
+    for (w, h), i in checks:
+        im, _, _ = letterbox(val.stack(min(i, len(val) - 1)), w, h)
+        inputs.append(im.transpose(2, 0, 1)[None].astype(np.float32) / 255.0)
+    for inp in inputs:
+        h, w = inp.shape[2:]
         with torch.no_grad():
             ref = model(torch.from_numpy(inp)).numpy()
         got = sess.run(None, {"images": inp})[0]
@@ -79,11 +113,21 @@ def main():
         flip = (got[:, 4:] == 0) != (ref[:, 4:] == 0)
         flips = int(flip.sum())
         err = float(np.where(flip, 0, sc_err).max())
-        worst = max(worst, err, box_err / 100)
         print(f"{w}x{h}: shape {got.shape} max|box diff| {box_err:.2e} px, max|score diff| {err:.2e}, "
               f"peak flips {flips}, max score {got[:, 4:].max():.3f}")
         assert box_err < 1e-2 and err < 1e-4 and flips <= 2
     print("onnxruntime matches pytorch")
+    if a.fp32_weights:
+        return
+    n = weights_to_fp16(m)
+    onnx.checker.check_model(m)
+    onnx.save(m, str(a.out))
+    half = ort.InferenceSession(str(a.out), so, providers=["CPUExecutionProvider"])
+    for inp in inputs:  # what rounding the weights costs, against the float32 graph checked above
+        full, got = sess.run(None, {"images": inp})[0], half.run(None, {"images": inp})[0]
+        print(f"fp16 weights, {inp.shape[3]}x{inp.shape[2]}: max|box diff| {np.abs(got[:, :4] - full[:, :4]).max():.2e} px, "
+              f"max|score diff| {np.abs(got[:, 4:] - full[:, 4:]).max():.2e}")
+    print(f"wrote {a.out} with {n} float16 initializers ({a.out.stat().st_size / 1e6:.2f} MB)")
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import numpy as np
 import torch
 
-from data import CLASSES, FrameSet, augment
+from data import CLASSES, DATASETS, DEFAULT_DATASET, FrameSet, augment
 from loss import focal_loss, giou_loss, make_targets
 from model import ARCHS, build, n_params
 
@@ -107,6 +107,8 @@ def lr_at(step, total, base, warm=0.03):
 
 def main():
     ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=DEFAULT_DATASET, choices=sorted(DATASETS),
+                    help="dataset under ../shared/data (one sensor per run: the two share flights)")
     ap.add_argument("--arch", default="v2", choices=sorted(ARCHS), help="network widths/depths (model.ARCHS)")
     ap.add_argument("--steps", type=int, required=True, help="length of the schedule, in steps")
     ap.add_argument("--ckpt", type=Path, required=True, help="checkpoint to resume from and write")
@@ -139,7 +141,7 @@ def main():
     except ImportError:
         pass
     cw, ch = map(int, a.crop.split("x"))
-    fs = FrameSet("train")  # train split only; val is never read here
+    fs = FrameSet("train", a.data)  # train split only; val is never read here
     held_out = held_out_videos(fs, a.fold)
     weights = sampling_weights(fs, held_out)
     hard = hard_negatives(fs, a.hard, held_out) if a.hard and a.p_hard > 0 else []
@@ -158,8 +160,9 @@ def main():
     state = {"step": 0, "images": 0, "wall_s": 0.0, "curve": [], "sittings": [], "held_out": held_out}
     if a.ckpt.exists():
         ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
-        if ck["arch"].get("name", "v2") != a.arch:
-            sys.exit(f"{a.ckpt} is a {ck['arch'].get('name', 'v2')} checkpoint; resume it with --arch {ck['arch'].get('name', 'v2')}")
+        was = (ck["arch"].get("name", "v2"), ck["arch"].get("dataset", DEFAULT_DATASET))
+        if was != (a.arch, a.data):
+            sys.exit(f"{a.ckpt} is a {was[0]} checkpoint on {was[1]}; resume it with --arch {was[0]} --data {was[1]}")
         net.load_state_dict(ck["model"])
         ema.load_state_dict(ck["ema"])
         opt.load_state_dict(ck["opt"])
@@ -182,7 +185,7 @@ def main():
     print(json.dumps({"params": n_params(net), "train_frames": len(fs), "hard_negatives": len(hard),
                       "steps": a.steps, "commit": commit}), flush=True)
 
-    arch = {"name": a.arch, "nc": nc, "history": 2}
+    arch = {"name": a.arch, "nc": nc, "history": 2, "dataset": a.data}
 
     def save():
         a.ckpt.parent.mkdir(parents=True, exist_ok=True)
