@@ -189,8 +189,8 @@ paths:
     post:
       summary: Send one frame.
       description: |
-        Body: `image/jpeg`, `image/png` (8- or 16-bit grey, or colour: made grey when
-        source.video_pixel_format is gray), or raw grey `application/octet-stream` with
+        Body: `image/jpeg`, `image/png` (8- or 16-bit grey, or colour: kept in colour unless no
+        pixel has colour, or made grey when source.video_pixel_format is gray), or raw grey `application/octet-stream` with
         `X-Frame-Format: gray8|gray16le`, `X-Frame-Width`, `X-Frame-Height`.
         `X-Frame-Id` (optional) must be contiguous per stream: the first may be any value, then each
         the previous + 1; a gap or the same id with other content is 409, an exact retry of the last
@@ -388,7 +388,7 @@ components:
         id: {type: string, pattern: "^[A-Za-z0-9_.-]{1,64}$", description: "Default: s1, s2, ..."}
         name: {type: string, description: "Sequence name the detector uses (replay reads DIR/NAME.txt); default: the id."}
         tracker: {type: string, description: "Default: pipeline.tracker (mdtc)."}
-        detector: {type: string, description: "A detector spec: a model NAME of the models folder (uavdet_ir, yolox_nano, ...), replay:DIR under server.sources.allowed_roots, or an entry of server.allowed_detectors; default: server.default_detector (uavdet_ir)."}
+        detector: {type: string, description: "A detector spec: `auto` (the operator's onnx.model for grey frames, onnx.colour_model for colour frames), a model NAME of the models folder (uavdet_ir, yolox_nano, ...), replay:DIR under server.sources.allowed_roots, or an entry of server.allowed_detectors; default: server.default_detector (auto)."}
         input_size: {type: string, description: "Input-size policy: native or WxH (detector.input_size)."}
         target_classes: {type: array, items: {type: string}, description: "mdtc.target_classes."}
         config:

@@ -56,11 +56,19 @@ pub struct PipelineConfig {
     pub tracker: String,
 }
 
+/// What colour frames are decoded (and posted images kept) as.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum VideoPixelFormat {
+    /// The luma plane only (thermal cameras; the cheapest decode).
     Gray,
+    /// Always RGB.
     Rgb,
+    /// Colour where the frame has colour, else grey ([`crate::core::Pixels::from_ycbcr`] for
+    /// videos and JPEGs, [`crate::core::Pixels::from_rgb`] for other images): thermal video stays
+    /// grey (exactly as `Gray` decodes it), daylight video keeps its colour, so the detector can
+    /// follow the frames.
+    Auto,
 }
 
 /// How a folder of images is read.
@@ -121,8 +129,12 @@ pub enum ExecutionProviderName {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OnnxConfig {
-    /// Model used when `--detector` is not given ("" = none).
+    /// Model used when `--detector` is not given ("" = none); with `colour_model`, the one for
+    /// grey (thermal) frames.
     pub model: String,
+    /// Model for colour (visible-light) frames when the detector is `auto` ("" = `model` takes
+    /// every frame).
+    pub colour_model: String,
     /// Folder searched for `--detector NAME` and `cards/NAME.toml`.
     pub models_dir: String,
     pub intra_threads: usize,

@@ -99,6 +99,81 @@ fn detect_writes_replayable_detections() {
     assert_eq!(res["res"][0], serde_json::json!([80.0, 96.0, 8.0, 8.0]));
 }
 
+/// Class ids of the detections in a replay file.
+fn classes_in(path: &Path) -> Vec<u32> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn auto_detector_sends_colour_frames_to_the_colour_model() {
+    if !common::have_onnxruntime() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    // The colour model: the same network, its card reading the channels as BGR, so a blue square
+    // is a drone to it and a bird to the grey model (RGB).
+    let models = tmp.path().join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::copy(model(), models.join("tiny_bgr.onnx")).unwrap();
+    let card = std::fs::read_to_string(common::onnx_fixture("tiny_ultralytics.toml")).unwrap();
+    let card = card
+        .replace("\"tiny_ultralytics\"", "\"tiny_bgr\"")
+        .replace("colour = \"rgb\"", "colour = \"bgr\"");
+    std::fs::write(models.join("tiny_bgr.toml"), card).unwrap();
+    let square = |x: u32, y: u32| (80..88).contains(&x) && (96..104).contains(&y);
+    let grey = tmp.path().join("grey.png");
+    image::GrayImage::from_fn(320, 256, |x, y| {
+        image::Luma([if square(x, y) { 250 } else { 20 }])
+    })
+    .save(&grey)
+    .unwrap();
+    let colour = tmp.path().join("colour.png");
+    image::RgbImage::from_fn(320, 256, |x, y| {
+        image::Rgb(if square(x, y) {
+            [0, 0, 250]
+        } else {
+            [20, 20, 20]
+        })
+    })
+    .save(&colour)
+    .unwrap();
+    let grey_model = format!("onnx.model=\"{}\"", model());
+    let run = |colour_model: &str, out: &Path| {
+        let o = uavtrack(&[
+            "detect",
+            "--input",
+            s(&grey),
+            s(&colour),
+            "--set",
+            &grey_model,
+            "--set",
+            &format!("onnx.colour_model=\"{colour_model}\""),
+            "--out",
+            s(out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (routed, single) = (tmp.path().join("routed"), tmp.path().join("single"));
+    run(s(&models.join("tiny_bgr.onnx")), &routed);
+    assert_eq!(
+        classes_in(&routed.join("grey.txt")),
+        [0],
+        "grey frame: grey model, drone"
+    );
+    assert_eq!(
+        classes_in(&routed.join("colour.txt")),
+        [0],
+        "colour frame: BGR model, drone"
+    );
+    // without a colour model, onnx.model takes every frame: the blue square is a bird to it
+    run("", &single);
+    assert_eq!(classes_in(&single.join("colour.txt")), [1]);
+}
+
 #[test]
 fn detect_reports_bad_sizes_and_models() {
     if !common::have_onnxruntime() {

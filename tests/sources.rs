@@ -392,6 +392,40 @@ fn generated_video_decodes_in_grey_and_rgb() {
 }
 
 #[test]
+fn auto_pixel_format_keeps_colour_video_in_colour_and_grey_video_grey() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let colour = tmp.path().join("colour.mp4");
+    make_video(&colour, 3, &[]);
+    // a thermal camera's video: grey content, H.264 with flat chroma, as ../shared's IR videos
+    let grey = tmp.path().join("grey.mp4");
+    make_video(&grey, 3, &["-vf", "format=gray,format=yuv420p"]);
+    let auto = config(VideoPixelFormat::Auto);
+
+    let (frames, err, _) = drain(source::open(&seq(SequenceKind::Video(colour)), &auto).unwrap());
+    assert!(err.is_none(), "{err:?}");
+    assert!(
+        frames.iter().all(|f| f.pixels().is_colour()),
+        "colour bars stay colour"
+    );
+
+    let (frames, err, _) =
+        drain(source::open(&seq(SequenceKind::Video(grey.clone())), &auto).unwrap());
+    assert!(err.is_none(), "{err:?}");
+    let (luma, _, _) = drain(source::open(&seq(SequenceKind::Video(grey)), &gray()).unwrap());
+    assert_eq!(frames.len(), 3);
+    for (f, g) in frames.iter().zip(&luma) {
+        assert_eq!(
+            gray8(f),
+            gray8(g),
+            "grey video: exactly the luma-only decode"
+        );
+    }
+}
+
+#[test]
 fn truncated_mp4_with_index_at_the_end_fails_at_open() {
     if !have_ffmpeg() {
         return;

@@ -25,7 +25,8 @@ pub struct DetectArgs {
     /// Videos, image folders, single images, or folders containing them.
     #[arg(long, required = true, num_args = 1.., value_name = "PATH")]
     pub input: Vec<PathBuf>,
-    /// Detector: models/NAME.onnx, a model NAME, or replay:DIR (default: onnx.model).
+    /// Detector: auto (onnx.model for grey frames, onnx.colour_model for colour ones; the
+    /// default), models/NAME.onnx, a model NAME, or replay:DIR.
     #[arg(long, value_name = "SPEC")]
     pub detector: Option<DetectorSpec>,
     /// Detector input size (default: detector.input_size, "native" = the model's own).

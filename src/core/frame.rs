@@ -12,6 +12,72 @@ pub enum Pixels {
     Rgb8(Vec<u8>),
 }
 
+/// Largest difference between a pixel's R, G and B for the pixel to count as grey. Thermal video
+/// decoded to RGB has all three exactly equal (flat chroma); a visible-light frame, even of a dull
+/// overcast sky, has pixels 30+ apart (`../shared/data`: 0 vs >= 36 on every frame sampled).
+const COLOURLESS_SPREAD: u8 = 2;
+
+impl Pixels {
+    /// Interleaved RGB as it should be kept: `Gray8` (BT.601 luma) when no pixel has colour, so a
+    /// thermal camera delivered as RGB (an RTSP feed, a 3-channel JPEG) is treated as the grey
+    /// frame it is and goes to the thermal detector; `Rgb8` otherwise. Colour frames usually
+    /// answer within their first pixels; a grey one costs one pass.
+    pub fn from_rgb(rgb: Vec<u8>) -> Self {
+        let colourless = rgb.chunks_exact(3).all(|p| {
+            let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+            hi - lo <= COLOURLESS_SPREAD
+        });
+        if !colourless {
+            return Self::Rgb8(rgb);
+        }
+        Self::Gray8(
+            rgb.chunks_exact(3)
+                .map(|p| luma(p[0], p[1], p[2]).round() as u8)
+                .collect(),
+        )
+    }
+
+    /// Full-range (JFIF) BT.601 YCbCr, planar (the Y plane, then Cb, then Cr), as the frame it
+    /// is: the Y plane itself when the chroma is flat (within 1 of neutral: a thermal camera's
+    /// video or MJPEG), so a grey frame is exactly what a luma-only decode gives (ffmpeg's `gray`,
+    /// which our detectors are trained on); RGB otherwise, whose BT.601 luma is Y again up to
+    /// rounding.
+    pub fn from_ycbcr(mut planes: Vec<u8>) -> Self {
+        let n = planes.len() / 3;
+        let (y, chroma) = planes.split_at(n);
+        let (cb, cr) = chroma.split_at(n);
+        if chroma.iter().all(|c| c.abs_diff(128) <= 1) {
+            planes.truncate(n);
+            return Self::Gray8(planes);
+        }
+        let rgb = y
+            .iter()
+            .zip(cb.iter().zip(cr))
+            .flat_map(|(&y, (&cb, &cr))| {
+                let (y, cb, cr) = (f32::from(y), f32::from(cb) - 128.0, f32::from(cr) - 128.0);
+                [
+                    y + 1.402 * cr,
+                    y - 0.344_136 * cb - 0.714_136 * cr,
+                    y + 1.772 * cb,
+                ]
+                .map(|v| v.round().clamp(0.0, 255.0) as u8)
+            })
+            .collect();
+        Self::Rgb8(rgb)
+    }
+
+    /// Whether the frame carries colour (what picks the visible-light detector).
+    pub fn is_colour(&self) -> bool {
+        matches!(self, Self::Rgb8(_))
+    }
+}
+
+/// ITU-R BT.601 luma, as ffmpeg's and image's grey conversions use.
+#[inline]
+fn luma(r: u8, g: u8, b: u8) -> f32 {
+    0.299 * f32::from(r) + 0.587 * f32::from(g) + 0.114 * f32::from(b)
+}
+
 #[derive(Debug, Error, PartialEq)]
 pub enum FrameError {
     #[error("frame is {width}x{height} but its buffer holds {got} samples, expected {expected}")]
@@ -165,11 +231,7 @@ impl GrayView<'_> {
         match &self.frame.pixels {
             Pixels::Gray8(p) => p[i] as f32,
             Pixels::Gray16(p) => p[i] as f32,
-            Pixels::Rgb8(p) => {
-                // ITU-R BT.601 luma, as ffmpeg's and image's grey conversions use.
-                let [r, g, b] = [p[3 * i], p[3 * i + 1], p[3 * i + 2]].map(f32::from);
-                0.299 * r + 0.587 * g + 0.114 * b
-            }
+            Pixels::Rgb8(p) => luma(p[3 * i], p[3 * i + 1], p[3 * i + 2]),
         }
     }
 }
@@ -230,6 +292,35 @@ mod tests {
         assert_eq!(g16.gray().get(0, 1), 40000.0);
         let rgb = Frame::new(0, 1, 1, Pixels::Rgb8(vec![255, 255, 255])).unwrap();
         assert!((rgb.gray().get(0, 0) - 255.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn rgb_without_colour_is_kept_grey() {
+        // flat chroma, and the +-1 of a lossy codec: grey, with the luma of each pixel
+        let grey = Pixels::from_rgb(vec![10, 10, 10, 200, 201, 199, 0, 2, 1]);
+        assert_eq!(grey, Pixels::Gray8(vec![10, 200, 1]));
+        assert!(!grey.is_colour());
+        // one coloured pixel anywhere makes the frame colour, kept as it came
+        let mut rgb = vec![50; 3 * 100];
+        rgb[3 * 99] = 60;
+        assert_eq!(Pixels::from_rgb(rgb.clone()), Pixels::Rgb8(rgb));
+        assert!(Pixels::Rgb8(vec![1, 2, 3]).is_colour());
+    }
+
+    #[test]
+    fn ycbcr_with_flat_chroma_is_its_luma_plane() {
+        let flat = vec![16, 128, 235, 128, 129, 127, 128, 128, 129];
+        assert_eq!(Pixels::from_ycbcr(flat), Pixels::Gray8(vec![16, 128, 235]));
+        // pure red, green and blue in JFIF YCbCr (the inverse of BT.601 luma)
+        let planes = vec![76, 150, 29, 85, 44, 255, 255, 21, 107];
+        let Pixels::Rgb8(rgb) = Pixels::from_ycbcr(planes) else {
+            panic!("colour")
+        };
+        let want = [255, 0, 0, 0, 255, 0, 0, 0, 255];
+        assert!(
+            rgb.iter().zip(want).all(|(a, b)| a.abs_diff(b) <= 2),
+            "{rgb:?}"
+        );
     }
 
     #[test]

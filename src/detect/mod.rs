@@ -1,5 +1,6 @@
 //! Detectors: the trait every detector implements and the registry that builds one from a spec.
 
+pub mod modality;
 #[cfg(feature = "onnx")]
 pub mod onnx;
 pub mod replay;
@@ -31,8 +32,8 @@ pub struct DetectorOutput {
 #[derive(Debug, Error)]
 pub enum DetectError {
     #[error(
-        "detector spec `{0}` not understood (expected replay:DIR, a model file NAME.onnx, or a \
-         model NAME from models/)"
+        "detector spec `{0}` not understood (expected auto, replay:DIR, a model file NAME.onnx, \
+         or a model NAME from models/)"
     )]
     BadSpec(String),
     /// No `--detector` and no `onnx.model` in the config.
@@ -92,6 +93,9 @@ pub trait Detector: Send {
 /// A parsed `--detector` value.
 #[derive(Debug, Clone, PartialEq)]
 pub enum DetectorSpec {
+    /// `auto`: `onnx.model` for grey frames, `onnx.colour_model` (when set) for colour frames
+    /// ([`modality::ModalityDetector`]).
+    Auto,
     /// `replay:DIR` — detections read from `DIR/NAME.txt` or `DIR/NAME/det/det.txt`.
     Replay(std::path::PathBuf),
     /// An ONNX model: `path/NAME.onnx`, `onnx:PATH`, or a bare `NAME` looked up in the models
@@ -108,6 +112,7 @@ impl std::str::FromStr for DetectorSpec {
             Some(("onnx", model)) if !model.is_empty() => Ok(Self::Onnx(model.into())),
             // Anything else with a scheme is a typo, not a file name.
             Some(_) => Err(DetectError::BadSpec(s.to_string())),
+            None if s == "auto" => Ok(Self::Auto),
             None if !s.trim().is_empty() => Ok(Self::Onnx(s.into())),
             None => Err(DetectError::BadSpec(s.to_string())),
         }
@@ -115,11 +120,12 @@ impl std::str::FromStr for DetectorSpec {
 }
 
 impl DetectorSpec {
-    /// `--detector` if given, else the config's `onnx.model`.
+    /// `--detector` if given, else `auto` (the config's `onnx.model`, and `onnx.colour_model`
+    /// for colour frames).
     pub fn or_default(given: Option<&Self>, config: &Config) -> Result<Self, DetectError> {
         match given {
             Some(s) => Ok(s.clone()),
-            None if !config.onnx.model.is_empty() => config.onnx.model.parse(),
+            None if !config.onnx.model.is_empty() => Ok(Self::Auto),
             None => Err(DetectError::NoDetector),
         }
     }
@@ -133,6 +139,18 @@ pub fn build(
     config: &Config,
 ) -> Result<Box<dyn Detector>, DetectError> {
     match spec {
+        DetectorSpec::Auto => {
+            let model = |name: &str| build(&DetectorSpec::Onnx(name.into()), sequence, config);
+            if config.onnx.model.is_empty() {
+                return Err(DetectError::NoDetector);
+            }
+            let grey = model(&config.onnx.model)?;
+            if config.onnx.colour_model.is_empty() {
+                return Ok(grey);
+            }
+            let colour = model(&config.onnx.colour_model)?;
+            Ok(Box::new(modality::ModalityDetector::new(grey, colour)?))
+        }
         DetectorSpec::Replay(dir) => Ok(Box::new(replay::ReplayDetector::open(
             dir,
             sequence,

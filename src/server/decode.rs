@@ -285,8 +285,8 @@ fn decode_image(
         });
     }
     if format == FrameFormat::Jpeg
-        && color == VideoPixelFormat::Gray
-        && let Some(decoded) = decode_jpeg_luma(body, limits)
+        && color != VideoPixelFormat::Rgb
+        && let Some(decoded) = decode_jpeg_luma(body, limits, color == VideoPixelFormat::Auto)
     {
         return decoded;
     }
@@ -310,6 +310,7 @@ fn decode_image(
         other => match color {
             VideoPixelFormat::Gray => Pixels::Gray8(other.to_luma8().into_raw()),
             VideoPixelFormat::Rgb => Pixels::Rgb8(other.to_rgb8().into_raw()),
+            VideoPixelFormat::Auto => Pixels::from_rgb(other.to_rgb8().into_raw()),
         },
     };
     Ok((w, h, pixels))
@@ -317,34 +318,37 @@ fn decode_image(
 
 /// A JPEG straight to its luma plane (zune-jpeg keeps Y and skips chroma upsampling and colour
 /// conversion): ~4x faster than decoding to RGB and converting back to grey, which is what
-/// ffmpeg's "grey" MJPEG (three channels, flat chroma) would otherwise cost. `None` for
-/// colour spaces it does not take this way (CMYK, YCCK...): the general path handles them.
+/// ffmpeg's "grey" MJPEG (three channels, flat chroma) would otherwise cost. With `keep_colour`
+/// (`auto`) a YCbCr JPEG is decoded to YCbCr instead: flat chroma (a thermal camera's MJPEG)
+/// still gives the luma plane as it is, real colour is converted to RGB. `None` for colour
+/// spaces it does not take this way (CMYK, YCCK...): the general path handles them.
 fn decode_jpeg_luma(
     body: &[u8],
     limits: &FrameLimits,
+    keep_colour: bool,
 ) -> Option<Result<(u32, u32, Pixels), DecodeError>> {
     use zune_core::colorspace::ColorSpace;
     let err = |message: String| DecodeError::Image {
         format: "jpeg",
         message,
     };
-    let options = zune_core::options::DecoderOptions::default()
-        .set_strict_mode(false)
-        // The frame limits are checked below with the service's own error.
-        .set_max_width(usize::from(u16::MAX))
-        .set_max_height(usize::from(u16::MAX))
-        .jpeg_set_out_colorspace(ColorSpace::Luma);
+    let options = |out| {
+        zune_core::options::DecoderOptions::default()
+            .set_strict_mode(false)
+            // The frame limits are checked below with the service's own error.
+            .set_max_width(usize::from(u16::MAX))
+            .set_max_height(usize::from(u16::MAX))
+            .jpeg_set_out_colorspace(out)
+    };
     let mut decoder = zune_jpeg::JpegDecoder::new_with_options(
         zune_core::bytestream::ZCursor::new(body),
-        options,
+        options(ColorSpace::Luma),
     );
     if let Err(e) = decoder.decode_headers() {
         return Some(Err(err(e.to_string())));
     }
-    if !matches!(
-        decoder.input_colorspace(),
-        Some(ColorSpace::YCbCr | ColorSpace::Luma)
-    ) {
+    let input = decoder.input_colorspace();
+    if !matches!(input, Some(ColorSpace::YCbCr | ColorSpace::Luma)) {
         return None;
     }
     let (w, h) = decoder.dimensions()?;
@@ -352,12 +356,32 @@ fn decode_jpeg_luma(
     if let Err(e) = check_size(w, h, limits) {
         return Some(Err(e));
     }
+    if keep_colour && input == Some(ColorSpace::YCbCr) {
+        let mut decoder = zune_jpeg::JpegDecoder::new_with_options(
+            zune_core::bytestream::ZCursor::new(body),
+            options(ColorSpace::YCbCr),
+        );
+        return Some(
+            decoder
+                .decode()
+                .map(|ycc| (w, h, ycbcr_pixels(&ycc)))
+                .map_err(|e| err(e.to_string())),
+        );
+    }
     Some(
         decoder
             .decode()
             .map(|luma| (w, h, Pixels::Gray8(luma)))
             .map_err(|e| err(e.to_string())),
     )
+}
+
+/// Interleaved YCbCr (zune-jpeg's output) as the frame it is ([`Pixels::from_ycbcr`]).
+fn ycbcr_pixels(ycc: &[u8]) -> Pixels {
+    let planar = (0..3)
+        .flat_map(|k| ycc.iter().skip(k).step_by(3).copied())
+        .collect();
+    Pixels::from_ycbcr(planar)
 }
 
 /// Whether a JPEG ends with its EOI marker (trailing padding bytes allowed).
@@ -458,6 +482,32 @@ mod tests {
         }
         let rgb = decode(&desc, &colour, &LIMITS, VideoPixelFormat::Rgb, 0).unwrap();
         assert!(matches!(rgb.pixels(), Pixels::Rgb8(_)));
+        // auto: colour kept; a 3-channel JPEG of a grey (thermal) picture comes back grey
+        let auto = decode(&desc, &colour, &LIMITS, VideoPixelFormat::Auto, 0).unwrap();
+        let Pixels::Rgb8(fast) = auto.pixels() else {
+            panic!("colour kept")
+        };
+        let general = image::load_from_memory_with_format(&colour, ImageFormat::Jpeg)
+            .unwrap()
+            .to_rgb8();
+        let worst = fast
+            .iter()
+            .zip(general.as_raw())
+            .map(|(a, b)| a.abs_diff(*b))
+            .max();
+        assert!(worst <= Some(3), "RGB differs by {worst:?}");
+        let grey_rgb: Vec<u8> = (0..w * h).flat_map(|i| [(i % w * 5) as u8; 3]).collect();
+        let mut grey_jpeg = Vec::new();
+        image::RgbImage::from_raw(w, h, grey_rgb)
+            .unwrap()
+            .write_to(&mut Cursor::new(&mut grey_jpeg), ImageFormat::Jpeg)
+            .unwrap();
+        let auto = decode(&desc, &grey_jpeg, &LIMITS, VideoPixelFormat::Auto, 0).unwrap();
+        assert!(
+            matches!(auto.pixels(), Pixels::Gray8(_)),
+            "{:?}",
+            auto.pixels()
+        );
         let big = decode(&desc, &jpeg(80, 8), &LIMITS, VideoPixelFormat::Gray, 0).unwrap_err();
         assert!(matches!(big, DecodeError::TooLarge { .. }), "{big:?}");
     }

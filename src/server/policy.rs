@@ -247,6 +247,8 @@ impl Policy {
             return Ok(());
         }
         match spec {
+            // only the operator's onnx.model / onnx.colour_model
+            DetectorSpec::Auto => Ok(()),
             DetectorSpec::Onnx(name) if is_model_name(name) => Ok(()),
             DetectorSpec::Onnx(_) => Err(not_allowed(
                 "detector",

@@ -8,7 +8,8 @@
 //! (`000001.png`, `000002.png`, ...) is required for the natural order; `10.png` sorts before
 //! `9.png`. The frame index is the position in that order. Decoding uses the `image` crate,
 //! keeping the image's own depth: 8-bit grey -> `Gray8`, 16-bit grey (radiometric cameras) ->
-//! `Gray16` with the raw counts, anything with colour -> `Rgb8`; alpha is dropped.
+//! `Gray16` with the raw counts, anything with colour -> `Rgb8` (unless no pixel has colour:
+//! `Gray8`, see [`Pixels::from_rgb`]); alpha is dropped.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -191,11 +192,11 @@ fn to_pixels(img: DynamicImage) -> Pixels {
     match img {
         DynamicImage::ImageLuma8(b) => Pixels::Gray8(b.into_raw()),
         DynamicImage::ImageLuma16(b) => Pixels::Gray16(b.into_raw()),
-        DynamicImage::ImageRgb8(b) => Pixels::Rgb8(b.into_raw()),
+        DynamicImage::ImageRgb8(b) => Pixels::from_rgb(b.into_raw()),
         other => {
             let color = other.color();
             if color.has_color() {
-                Pixels::Rgb8(other.to_rgb8().into_raw())
+                Pixels::from_rgb(other.to_rgb8().into_raw())
             } else if color.bytes_per_pixel() / color.channel_count() > 1 {
                 Pixels::Gray16(other.to_luma16().into_raw())
             } else {
@@ -214,8 +215,8 @@ mod tests {
     fn alpha_is_dropped_and_depth_kept() {
         let la = DynamicImage::ImageLumaA8(GrayAlphaImage::from_pixel(2, 1, LumaA([7, 0])));
         assert_eq!(to_pixels(la), Pixels::Gray8(vec![7, 7]));
-        let rgba = DynamicImage::ImageRgba8(RgbaImage::from_pixel(1, 1, Rgba([1, 2, 3, 4])));
-        assert_eq!(to_pixels(rgba), Pixels::Rgb8(vec![1, 2, 3]));
+        let rgba = DynamicImage::ImageRgba8(RgbaImage::from_pixel(1, 1, Rgba([1, 20, 3, 4])));
+        assert_eq!(to_pixels(rgba), Pixels::Rgb8(vec![1, 20, 3]));
         let la16 =
             DynamicImage::ImageLumaA16(image::ImageBuffer::from_pixel(1, 1, LumaA([40000u16, 1])));
         assert_eq!(to_pixels(la16), Pixels::Gray16(vec![40000]));

@@ -165,7 +165,7 @@ impl VideoSource {
         let probe = probe(path, &input, &config.ffprobe, &input_opts, timeout, &kill)?;
         let channels = match config.video_pixel_format {
             VideoPixelFormat::Gray => 1,
-            VideoPixelFormat::Rgb => 3,
+            VideoPixelFormat::Rgb | VideoPixelFormat::Auto => 3,
         };
         let frame_bytes = (probe.width as usize)
             .checked_mul(probe.height as usize)
@@ -174,6 +174,8 @@ impl VideoSource {
         let pix_fmt = match config.video_pixel_format {
             VideoPixelFormat::Gray => "gray",
             VideoPixelFormat::Rgb => "rgb24",
+            // planar, full range: its Y plane is exactly what "gray" gives
+            VideoPixelFormat::Auto => "yuvj444p",
         };
         let mut child = Command::new(&config.ffmpeg)
             .args(["-v", "error", "-nostdin"])
@@ -334,6 +336,7 @@ impl VideoSource {
         let pixels = match self.format {
             VideoPixelFormat::Gray => Pixels::Gray8(bytes),
             VideoPixelFormat::Rgb => Pixels::Rgb8(bytes),
+            VideoPixelFormat::Auto => Pixels::from_ycbcr(bytes),
         };
         let frame = Frame::new(self.decoded, self.info.width, self.info.height, pixels)
             .map_err(|e| video_err(&self.path, e.to_string()))?;

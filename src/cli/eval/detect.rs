@@ -36,7 +36,8 @@ pub struct DetectEvalArgs {
     /// Labels: NAME.json per sequence (ir-drone `objects`) or YOLO STEM.txt per image.
     #[arg(long, value_name = "DIR")]
     pub labels: PathBuf,
-    /// Detector: models/NAME.onnx, a model NAME, or replay:DIR (default: onnx.model).
+    /// Detector: auto (onnx.model for grey frames, onnx.colour_model for colour ones; the
+    /// default), models/NAME.onnx, a model NAME, or replay:DIR.
     #[arg(long, value_name = "SPEC")]
     pub detector: Option<DetectorSpec>,
     /// Detector input size (default: detector.input_size, "native" = the model's own).
