@@ -50,19 +50,23 @@ impl Pixels {
             planes.truncate(n);
             return Self::Gray8(planes);
         }
-        let rgb = y
-            .iter()
-            .zip(cb.iter().zip(cr))
-            .flat_map(|(&y, (&cb, &cr))| {
-                let (y, cb, cr) = (f32::from(y), f32::from(cb) - 128.0, f32::from(cr) - 128.0);
-                [
-                    y + 1.402 * cr,
-                    y - 0.344_136 * cb - 0.714_136 * cr,
-                    y + 1.772 * cb,
-                ]
-                .map(|v| v.round().clamp(0.0, 255.0) as u8)
-            })
-            .collect();
+        // 16.16 fixed point: the float formula per pixel cost ~7 ms on a 640x512 frame
+        const R_CR: i32 = 91_881; // 1.402
+        const G_CB: i32 = 22_554; // 0.344136
+        const G_CR: i32 = 46_802; // 0.714136
+        const B_CB: i32 = 116_130; // 1.772
+        let mut rgb = vec![0u8; 3 * n];
+        for (out, ((&y, &cb), &cr)) in rgb.chunks_exact_mut(3).zip(y.iter().zip(cb).zip(cr)) {
+            let (y, cb, cr) = (
+                (i32::from(y) << 16) + (1 << 15),
+                i32::from(cb) - 128,
+                i32::from(cr) - 128,
+            );
+            let channel = |v: i32| (v >> 16).clamp(0, 255) as u8;
+            out[0] = channel(y + R_CR * cr);
+            out[1] = channel(y - G_CB * cb - G_CR * cr);
+            out[2] = channel(y + B_CB * cb);
+        }
         Self::Rgb8(rgb)
     }
 
