@@ -1,15 +1,19 @@
 #!/usr/bin/env python3
-"""The detector's figures with uavtrack's own tools, on every labelled frame of ir-drone val.
+"""The detector's figures with uavtrack's own tools, on every labelled frame of a val split.
 
     python3 benchmarks/detector_eval.py [--model models/uavdet_ir.onnx] [--out out/detector]
         [--parts eval,stills,negatives,camera,latency]
+    python3 benchmarks/detector_eval.py --data rgb-drone --parts eval,stills,negatives,latency
+
+`--data` (ir-drone, the default, or rgb-drone) picks the split and the default model
+(uavdet_ir / uavdet_rgb); every video is decoded as the service does (colour kept for colour).
 
 - eval: `uavtrack eval detect` on all 54 val videos at 320x256 (streams: the frame history on);
 - stills: the same with `--stills` (every frame alone, as a folder of unrelated images);
 - negatives: only the 31 BIRD/AIRPLANE/HELICOPTER videos: false drone boxes per 100 frames;
 - camera: the 23 val drone videos upscaled to 640x512 (the other thermal camera's resolution;
   lossless FFV1, labels scaled) at input 640x512 and 320x256;
-- latency: `uavtrack detect` on val/IR_DRONE_022 at each size on one ONNX Runtime thread
+- latency: `uavtrack detect` on the first val drone video (ir-drone: IR_DRONE_022) at each size on one ONNX Runtime thread
   (median / p95 of the whole detector call, from summary.json).
 Each part writes OUT/<part>*.json; the markdown summary goes to stdout.
 """
@@ -23,6 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release" / "uavtrack"
 SIZES = ["160x128", "256x192", "320x256", "480x384", "640x512"]
+MODELS = {"ir-drone": "uavdet_ir", "rgb-drone": "uavdet_rgb"}
+LATENCY_VIDEO = {"ir-drone": "IR_DRONE_022.mp4"}
 
 
 def run(args, **kw):
@@ -64,12 +70,14 @@ def row(name, r):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--shared", default=os.environ.get("UAVTRACK_SHARED", str(ROOT.parent / "shared")))
-    ap.add_argument("--model", default=str(ROOT / "models" / "uavdet_ir.onnx"))
+    ap.add_argument("--data", default="ir-drone", choices=sorted(MODELS))
+    ap.add_argument("--model", help="default: models/uavdet_ir.onnx (ir-drone) or models/uavdet_rgb.onnx")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "detector")
     ap.add_argument("--parts", default="eval,stills,negatives,camera,latency")
     a = ap.parse_args()
     parts = a.parts.split(",")
-    val = Path(a.shared) / "data" / "ir-drone" / "val"
+    val = Path(a.shared) / "data" / a.data / "val"
+    a.model = a.model or str(ROOT / "models" / f"{MODELS[a.data]}.onnx")
     a.out.mkdir(parents=True, exist_ok=True)
     run(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
     videos = sorted(val.glob("*.mp4"))
@@ -81,7 +89,7 @@ def main():
     if "negatives" in parts:
         neg = [v for v in videos if "_DRONE_" not in v.name]
         rows.append(("videos without a drone", eval_detect(neg, val, a.model, [], a.out / "negatives.json")))
-    if "camera" in parts:
+    if "camera" in parts and a.data == "ir-drone":
         # The drone videos only: the other camera is about finding drones (and 640x512 inputs
         # cost four times the compute).
         up = upscaled_val(val, a.out / "val640")
@@ -94,11 +102,12 @@ def main():
     for name, r in rows:
         print(row(name, r))
     if "latency" in parts:
+        latency_video = val / LATENCY_VIDEO.get(a.data, next(v.name for v in videos if "_DRONE_" in v.name))
         print("\n| input | detector ms median | p95 | mean |\n|---|---|---|---|")
         for size in SIZES:
             d = a.out / f"latency-{size}"
             if not (d / "summary.json").exists():
-                run([BIN, "detect", "--input", val / "IR_DRONE_022.mp4", "--detector", a.model, "--size", size,
+                run([BIN, "detect", "--input", latency_video, "--detector", a.model, "--size", size,
                      "--out", d, "--set", "onnx.intra_threads=1"])
             s = next(iter(json.loads((d / "summary.json").read_text()).values()))
             print(f"| {size} | {s['detector_ms_median']:.2f} | {s['detector_ms_p95']:.2f} | {s['detector_ms_mean']:.2f} |")

@@ -29,6 +29,17 @@ def q(s):
     return json.dumps(s)
 
 
+SENSORS = {
+    "ir-drone": {"what": "thermal-IR detector", "videos": "IR videos 320x256", "train_videos": 217,
+                 "val_videos": 54, "latency_video": "val/IR_DRONE_022",
+                 "colour": "grey frames: with history the channels are [t, t-1, t-2]"},
+    "rgb-drone": {"what": "visible-light (RGB) detector", "train_videos": 170, "val_videos": 44,
+                  "videos": "visible-light videos 640x512, trained at half size (320x256), as luma",
+                  "latency_video": "the first val drone video (640x512, letterboxed to the input)",
+                  "colour": "colour frames are read as BT.601 luma (trained on grey); with history the channels are [t, t-1, t-2]"},
+}
+
+
 def pairs(items):
     out = {}
     for item in items:
@@ -59,7 +70,10 @@ def main():
     ap.add_argument("--notes", default="")
     a = ap.parse_args()
 
-    state = torch.load(a.ckpt, map_location="cpu", weights_only=False)["state"]
+    ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
+    state, arch = ck["state"], ck.get("arch", {})
+    dataset = arch.get("dataset", "ir-drone")
+    sensor = SENSORS[dataset]
     first = state["sittings"][0]
     bias = json.loads(a.box_bias.read_text())
     evals = {s: json.loads(p.read_text()) for s, p in pairs(a.eval).items()}
@@ -70,9 +84,9 @@ def main():
     L = [f"# Model card for {name}.onnx (written by training/make_card.py; see training/README.md)"]
     L.append(f"name = {q(name)}")
     L.append("description = " + q(
-        "uavdet_ir v2: small anchor-free thermal-IR detector (drone, bird, airplane, helicopter) that "
-        "sees the frame and the two before it; space-to-depth stem, FPN, one stride-4 head, "
-        f"{n_params(load(a.ckpt, len(CLASSES))) / 1e6:.2f} M parameters, {size_mb:.1f} MB"))
+        f"{name} {arch.get('name', 'v2')}: small anchor-free {sensor['what']} (drone, bird, airplane, "
+        "helicopter) that sees the frame and the two before it; space-to-depth stem, FPN, one stride-4 "
+        f"head, {n_params(load(a.ckpt, len(CLASSES))) / 1e6:.2f} M parameters, {size_mb:.1f} MB"))
     L.append(f"classes = [{', '.join(q(c) for c in CLASSES)}]")
     L.append('layout = "ultralytics"  # output0 [1, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores')
     L.append('output = "output0"')
@@ -80,14 +94,14 @@ def main():
     L.append('licence = "MIT OR Apache-2.0"  # the weights; training data CC0 1.0')
     L.append("provenance = " + q(
         "Trained from scratch by training/train.py (our own code, no third-party weights) on the train "
-        "split of ../shared/data/ir-drone (Svanstrom, Alonso-Fernandez, Englund, 'A dataset for "
-        "multi-sensor drone detection', Data in Brief 2021, CC0 1.0; IR videos 320x256): every labelled "
-        "frame of the 217 train videos, half the crops from drone videos and half from bird/airplane/"
-        "helicopter videos; validated on the val split only (splits.json)."))
+        f"split of ../shared/data/{dataset} (Svanstrom, Alonso-Fernandez, Englund, 'A dataset for "
+        f"multi-sensor drone detection', Data in Brief 2021, CC0 1.0; {sensor['videos']}): every labelled "
+        f"frame of the {sensor['train_videos']} train videos, half the crops from drone videos and half "
+        "from bird/airplane/helicopter videos; validated on the val split only (splits.json)."))
     L.append("")
     L.append("[input]")
     L.append('name = "images"')
-    L.append('colour = "rgb"  # grey frames: with history the channels are [t, t-1, t-2]')
+    L.append(f'colour = "rgb"  # {sensor["colour"]}')
     L.append('scale = "unit"  # value / 255')
     L.append('resize = "letterbox"')
     L.append('anchor = "centre"')
@@ -102,8 +116,8 @@ def main():
     ckpt = f"checkpoints/{a.ckpt.name}"
     train = "OMP_NUM_THREADS=1 .venv/bin/python train.py"
     command = f"{train} --steps {first['args']['steps']} --ckpt {ckpt}"
-    for k in ("lr", "fold", "hard", "p_hard"):
-        if first["args"].get(k) not in (None, "", "None", "0.003", "0.0"):
+    for k in ("data", "arch", "lr", "fold", "hard", "p_hard"):
+        if first["args"].get(k) not in (None, "", "None", "0.003", "0.0", "ir-drone", "v2"):
             command += f" --{k.replace('_', '-')} {first['args'][k]}"
     init = state.get("init")
     if init:  # a second schedule started from an earlier checkpoint's EMA weights
@@ -125,7 +139,7 @@ def main():
     L.append(f"box_bias = [{bias['box_bias'][0]}, {bias['box_bias'][1]}]  # px added to w, h in the export (fit_box_bias.py on train)")
     L.append("")
     L.append("[metrics]")
-    L.append('split = "val"  # the 54 val videos, every labelled frame (uavtrack eval detect)')
+    L.append(f'split = "val"  # the {sensor["val_videos"]} val videos, every labelled frame (uavtrack eval detect)')
     L.append(f"score_threshold = {a.conf}  # precision / recall / F1 / mean IoU at IoU 0.5 for scores >= this")
     L.append('ap = "COCO-style 101-point interpolated; AP50-95 = mean over IoU 0.50:0.05:0.95"')
     L.append(f"file_size_bytes = {a.onnx.stat().st_size}")
@@ -148,7 +162,8 @@ def main():
         L.append(f"drone_ap50 = [{', '.join(str(r['drone_ap50']) for r in rows)}]")
     L.append("")
     L.append("[latency]")
-    L.append('what = "uavtrack detect: the whole detector call (history stack, resize, ONNX Runtime 1.32 CPU on 1 thread, decoding, NMS), per frame of val/IR_DRONE_022"')
+    L.append('what = "uavtrack detect: the whole detector call (history stack, resize, ONNX Runtime 1.32 CPU on 1 '
+             f'thread, decoding, NMS), per frame of {sensor["latency_video"]}"')
     for s, p in pairs(a.latency).items():
         summ = next(iter(json.loads(p.read_text()).values()))
         L.append(f'"{s}" = {{ median_ms = {summ["detector_ms_median"]:.2f}, p95_ms = {summ["detector_ms_p95"]:.2f}, '
