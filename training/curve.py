@@ -17,7 +17,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import torch
 
-from data import CLASSES, FrameSet
+from data import CLASSES, DEFAULT_DATASET, FrameSet
 from evaluate import evaluate
 from model import Export, load
 
@@ -47,12 +47,15 @@ def main():
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     torch.set_num_threads(1)
-    val = FrameSet("val")
+    snaps = sorted(a.run.glob("snap_*.pt"))
+    # the dataset the run trained on (recorded in its snapshots since `--data`)
+    dataset = torch.load(snaps[0], map_location="cpu", weights_only=False).get("arch", {}).get("dataset", DEFAULT_DATASET)
+    val = FrameSet("val", dataset)
     rows = []
     done = {}
     if a.json and a.json.exists():
         done = {r["snapshot"]: r for r in json.loads(a.json.read_text())}
-    for snap in sorted(a.run.glob("snap_*.pt")):
+    for snap in snaps:
         if snap.name in done:
             rows.append(done[snap.name])
             continue

@@ -27,7 +27,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 
-from data import CLASSES, FrameSet, letterbox
+from data import CLASSES, DATASETS, DEFAULT_DATASET, FrameSet, letterbox
 
 IOUS = np.linspace(0.5, 0.95, 10)
 
@@ -256,6 +256,7 @@ def main():
     ap.add_argument("--latency-only", action="store_true")
     ap.add_argument("--no-latency", action="store_true")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--data", default=DEFAULT_DATASET, choices=sorted(DATASETS))
     a = ap.parse_args()
 
     results = {"model": str(a.model), "size_bytes": a.model.stat().st_size, "ort_version": ort.__version__,
@@ -264,7 +265,7 @@ def main():
         so = ort.SessionOptions()
         so.intra_op_num_threads = 1
         sess = ort.InferenceSession(str(a.model), so, providers=["CPUExecutionProvider"])
-        val = FrameSet("val")  # val split only
+        val = FrameSet("val", a.data)  # val split only
     for size in a.sizes:
         w, h = map(int, size.split("x"))
         for history in a.history:
