@@ -162,10 +162,11 @@ impl Preprocessor {
             }
             Pixels::Rgb8(p) if grey => {
                 self.gray.clear();
+                // ITU-R BT.601 luma, as GrayView and ffmpeg's grey conversion use, in 16.16
+                // fixed point (every history frame is converted on every call)
                 self.gray.extend(p.chunks_exact(3).map(|px| {
-                    // ITU-R BT.601 luma, as GrayView and ffmpeg's grey conversion use.
-                    let [r, g, b] = [px[0], px[1], px[2]].map(f32::from);
-                    (0.299 * r + 0.587 * g + 0.114 * b).round() as u8
+                    let [r, g, b] = [px[0], px[1], px[2]].map(u32::from);
+                    ((19_595 * r + 38_470 * g + 7_471 * b + 32_768) >> 16) as u8
                 }));
                 (1, &self.gray)
             }
