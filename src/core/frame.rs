@@ -32,7 +32,7 @@ impl Pixels {
         }
         Self::Gray8(
             rgb.chunks_exact(3)
-                .map(|p| luma(p[0], p[1], p[2]).round() as u8)
+                .map(|p| luma8(p[0], p[1], p[2]))
                 .collect(),
         )
     }
@@ -74,6 +74,14 @@ impl Pixels {
     pub fn is_colour(&self) -> bool {
         matches!(self, Self::Rgb8(_))
     }
+}
+
+/// [`luma`] rounded to 8 bits, in 16.16 fixed point (hot: every history frame of a colour stream
+/// is converted on every detector call).
+#[inline]
+pub fn luma8(r: u8, g: u8, b: u8) -> u8 {
+    let [r, g, b] = [r, g, b].map(u32::from);
+    ((19_595 * r + 38_470 * g + 7_471 * b + 32_768) >> 16) as u8
 }
 
 /// ITU-R BT.601 luma, as ffmpeg's and image's grey conversions use.

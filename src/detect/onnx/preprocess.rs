@@ -15,6 +15,7 @@ use fast_image_resize::{
 };
 
 use super::card::{Anchor, ColourOrder, INPUT_CHANNELS, InputSpec, ResizeMode, Scale};
+use crate::core::frame::luma8;
 use crate::core::{BBox, Frame, FrameWindow, InputSize, Pixels};
 
 /// Maps frame pixels to input pixels: `input = frame * scale + pad`, per axis.
@@ -162,12 +163,8 @@ impl Preprocessor {
             }
             Pixels::Rgb8(p) if grey => {
                 self.gray.clear();
-                // ITU-R BT.601 luma, as GrayView and ffmpeg's grey conversion use, in 16.16
-                // fixed point (every history frame is converted on every call)
-                self.gray.extend(p.chunks_exact(3).map(|px| {
-                    let [r, g, b] = [px[0], px[1], px[2]].map(u32::from);
-                    ((19_595 * r + 38_470 * g + 7_471 * b + 32_768) >> 16) as u8
-                }));
+                self.gray
+                    .extend(p.chunks_exact(3).map(|px| luma8(px[0], px[1], px[2])));
                 (1, &self.gray)
             }
             Pixels::Rgb8(p) => (3, p),
