@@ -352,7 +352,7 @@ components:
           required: [code, message]
           additionalProperties: false
           properties:
-            code: {type: string, description: "Stable machine-readable code, e.g. unknown_stream, bad_frame, queue_full."}
+            code: {$ref: "./events.schema.json#/$defs/error_code"}
             message: {type: string}
     Ready:
       type: object

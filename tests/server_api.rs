@@ -13,8 +13,11 @@ use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use tokio_tungstenite::connect_async;
 use tokio_tungstenite::tungstenite::Message;
-use uavtrack::server::events;
+use uavtrack::server::error::{ApiError, ErrorCode};
+use uavtrack::server::events::message::*;
+use uavtrack::server::events::{Event, EventLog, Notice};
 use uavtrack::server::routes::ROUTES;
+use uavtrack::track::{EndReason, TargetState, TrackState};
 
 fn api(file: &str) -> String {
     std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("api").join(file)).unwrap()
@@ -141,13 +144,19 @@ fn openapi_documents_exactly_the_served_routes() {
     let ck = Checker::new();
     ck.check(
         "#/components/schemas/Error",
-        &json!({"error": {"code": "x", "message": "y"}}),
+        &json!({"error": {"code": "bad_json", "message": "y"}}),
     );
     // The checker does reject what does not match.
     let mut schema = ck.root.clone();
     schema["$ref"] = "#/$defs/frame".into();
     let v = jsonschema::draft202012::new(&schema).unwrap();
     assert!(!v.is_valid(&json!({"type": "frame"})));
+    schema["$ref"] = "#/components/schemas/Error".into();
+    let v = jsonschema::draft202012::new(&schema).unwrap();
+    assert!(
+        !v.is_valid(&json!({"error": {"code": "no_such_code", "message": "y"}})),
+        "codes are a closed list"
+    );
     schema["$ref"] = "#/components/schemas/Stream".into();
     let v = jsonschema::draft202012::new(&schema).unwrap();
     assert!(!v.is_valid(&json!({"id": "a"})));
@@ -423,17 +432,158 @@ async fn real_websocket_messages_match_the_schema() {
     }
     // Subscriber messages as the server writes them.
     for text in [
-        events::gap("s", 2, 5),
-        events::lagged(Some("s"), 3),
-        events::lagged(None, 1),
-        events::hello(None, None),
-        events::hello(Some("s"), Some(1)),
+        Notice::gap("s", 2, 5),
+        Notice::Lagged {
+            stream: Some("s"),
+            missed: 3,
+        },
+        Notice::Lagged {
+            stream: None,
+            missed: 1,
+        },
+        Notice::Hello {
+            stream: None,
+            next_seq: None,
+        },
+        Notice::Hello {
+            stream: Some("s"),
+            next_seq: Some(1),
+        },
     ] {
-        check_message(&serde_json::from_str(&text).unwrap());
+        check_message(&serde_json::from_str(&text.to_json()).unwrap());
+    }
+    // Every kind of stream message, as a log numbers it, including the ones a short session
+    // rarely sends (stopped reports, pipeline restarts).
+    let (global, _) = tokio::sync::broadcast::channel(4);
+    let log = EventLog::new("s", 64, 4, global, 1, None);
+    for event in every_event() {
+        let v = log.publish(&event).value();
+        assert_eq!(v["type"], event.kind());
+        check_message(&v);
     }
     // A wrong message is caught by the schema (the test can fail).
     let validator = jsonschema::draft202012::new(&events_schema()).unwrap();
     assert!(!validator.is_valid(&json!({"type": "frame", "seq": 0})));
     assert!(!validator.is_valid(&json!({"type": "gap", "stream": "s", "from": 1})));
     server.shutdown().await.unwrap();
+}
+
+/// One of each stream message (both modes, every reason type).
+fn every_event() -> Vec<Event> {
+    let track = |state| TrackJson {
+        id: 1,
+        class: Some("drone".into()),
+        bbox: [1.0, 2.0, 3.0, 4.0],
+        score: Some(0.5),
+        state,
+        ncc: Some(0.9),
+    };
+    let frame = |mode, state, tracks: Vec<TrackJson>| {
+        Event::Frame(Box::new(FrameReport {
+            frame_id: 3,
+            timestamp: None,
+            server_time: 1.5,
+            width: 64,
+            height: 48,
+            tracks: FrameTracks {
+                mode,
+                state,
+                ncc: None,
+                absent: tracks.is_empty(),
+                tracks,
+            },
+            detections: 2,
+            input_size: [320, 256],
+            latency_ms: LatencyMs {
+                queue: 0.1,
+                decode: 0.2,
+                resize: 0.3,
+                session_wait: 0.0,
+                detect: 4.0,
+                track: 0.01,
+                total: 5.0,
+            },
+            fps: 30.0,
+        }))
+    };
+    let (single, multi) = (
+        TrackStatus::Single(TargetState::Verified),
+        TrackStatus::Multi(TrackState::Lost),
+    );
+    let source = |status, retry_in_s, frames| {
+        Event::Source(SourceReport {
+            status,
+            url: Some("rtsp://camera/1".into()),
+            message: None,
+            attempt: 2,
+            retry_in_s,
+            frames,
+        })
+    };
+    vec![
+        frame(
+            Mode::Single,
+            Some(TargetState::Verified),
+            vec![track(single)],
+        ),
+        frame(Mode::Single, Some(TargetState::Absent), vec![]),
+        frame(Mode::Multi, None, vec![track(multi), track(multi)]),
+        Event::Present {
+            frame_id: 3,
+            timestamp: Some(0.1),
+            track: track(single),
+        },
+        Event::Absent {
+            frame_id: 3,
+            timestamp: None,
+            track_id: None,
+            reason: AbsentReason::Start,
+        },
+        Event::Absent {
+            frame_id: 3,
+            timestamp: Some(0.1),
+            track_id: Some(1),
+            reason: AbsentReason::Stopped(StopReason::PipelineRestarted),
+        },
+        Event::New {
+            frame_id: 3,
+            timestamp: None,
+            track: track(multi),
+        },
+        Event::Update {
+            frame_id: 3,
+            timestamp: None,
+            track: track(multi),
+            previous: Previous {
+                state: TrackStatus::Multi(TrackState::Confirmed),
+                class: None,
+            },
+        },
+        Event::End {
+            frame_id: 3,
+            timestamp: None,
+            track: track(TrackStatus::Multi(TrackState::Removed)),
+            reason: EndCause::Tracker(EndReason::Expired),
+        },
+        Event::End {
+            frame_id: 3,
+            timestamp: None,
+            track: track(multi),
+            reason: EndCause::Stopped(StopReason::Shutdown),
+        },
+        source("running", None, None),
+        source("retrying", Some(2.0), None),
+        source("ended", None, Some(300)),
+        Event::Dropped {
+            frame_id: 3,
+            reason: "queue_full_oldest",
+        },
+        Event::Error {
+            frame_id: 3,
+            error: ApiError::bad_request(ErrorCode::PipelinePanic, "restarted"),
+        },
+        Event::StreamEnd {
+            reason: StopReason::StreamDeleted,
+        },
+    ]
 }

@@ -5,11 +5,14 @@ mod common;
 
 use std::time::Duration;
 
+use axum::http::StatusCode;
 use common::server::*;
 use futures_util::StreamExt;
-use serde_json::{Map, Value, json};
+use serde_json::{Value, json};
 use tokio_tungstenite::connect_async;
 use tokio_tungstenite::tungstenite::Message;
+use uavtrack::server::error::{ApiError, ErrorCode};
+use uavtrack::server::events::Event;
 
 type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
@@ -194,10 +197,10 @@ async fn slow_subscriber_skips_counted_and_told_while_ingest_goes_on() {
     let pad = "x".repeat(64 * 1024);
     let n = 1500u64; // 96 MiB: far more than loopback socket buffers hold (rmem max is often 32 MiB).
     for i in 0..n {
-        let mut m = Map::new();
-        m.insert("i".into(), i.into());
-        m.insert("pad".into(), pad.clone().into());
-        server.app.publish(&stream, "dropped", m);
+        let error = ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, ErrorCode::Internal, &pad);
+        server
+            .app
+            .publish(&stream, &Event::Error { frame_id: i, error });
         if i % 50 == 0 {
             tokio::task::yield_now().await;
         }
@@ -215,7 +218,7 @@ async fn slow_subscriber_skips_counted_and_told_while_ingest_goes_on() {
                 lag_messages += 1;
             }
             "frame" => break,
-            "dropped" => seen += 1,
+            "error" => seen += 1,
             _ => {}
         }
     }

@@ -12,7 +12,7 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
 use super::App;
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
 
 /// The token a request presents, if any.
 pub fn presented(req: &Request) -> Option<String> {
@@ -83,7 +83,7 @@ pub async fn require(State(app): State<Arc<App>>, req: Request, next: Next) -> R
         } else {
             "a bearer token is required (Authorization: Bearer TOKEN)"
         };
-        ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", message).into_response()
+        ApiError::new(StatusCode::UNAUTHORIZED, ErrorCode::Unauthorized, message).into_response()
     }
 }
 

@@ -20,7 +20,8 @@ use tokio::sync::{mpsc, watch};
 
 use super::config::Overflow;
 use super::decode::{self, FrameDesc, FrameFormat, FrameLimits};
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
+use super::events::Notice;
 use super::streams::{IdCheck, Incoming, Outcome, Stream};
 use super::{App, Phase, SocketGuard};
 use crate::core::Frame;
@@ -48,7 +49,7 @@ fn header<'a>(h: &'a HeaderMap, name: &str) -> Result<Option<&'a str>, ApiError>
     h.get(name)
         .map(|v| {
             v.to_str().map_err(|_| {
-                ApiError::bad_request("bad_header", format!("header {name} is not text"))
+                ApiError::bad_request(ErrorCode::BadHeader, format!("header {name} is not text"))
             })
         })
         .transpose()
@@ -57,11 +58,14 @@ fn header<'a>(h: &'a HeaderMap, name: &str) -> Result<Option<&'a str>, ApiError>
 fn decode_error(e: decode::DecodeError) -> ApiError {
     use decode::DecodeError as D;
     let (status, code) = match &e {
-        D::ContentType(_) => (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type"),
-        D::Header { .. } => (StatusCode::BAD_REQUEST, "bad_header"),
-        D::TooLarge { .. } => (StatusCode::PAYLOAD_TOO_LARGE, "frame_too_large"),
-        D::RawSize { .. } => (StatusCode::BAD_REQUEST, "bad_frame_size"),
-        D::Image { .. } | D::Empty => (StatusCode::BAD_REQUEST, "bad_frame"),
+        D::ContentType(_) => (
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ErrorCode::UnsupportedMediaType,
+        ),
+        D::Header { .. } => (StatusCode::BAD_REQUEST, ErrorCode::BadHeader),
+        D::TooLarge { .. } => (StatusCode::PAYLOAD_TOO_LARGE, ErrorCode::FrameTooLarge),
+        D::RawSize { .. } => (StatusCode::BAD_REQUEST, ErrorCode::BadFrameSize),
+        D::Image { .. } | D::Empty => (StatusCode::BAD_REQUEST, ErrorCode::BadFrame),
     };
     ApiError::new(status, code, e.to_string())
 }
@@ -95,7 +99,7 @@ pub async fn decode_frame(
         decode::decode(&desc, &body, &lim, color, 0).map(|f| (f, t.elapsed()))
     })
     .await
-    .map_err(|_| ApiError::bad_request("bad_frame", "the decoder failed on this frame"))?;
+    .map_err(|_| ApiError::bad_request(ErrorCode::BadFrame, "the decoder failed on this frame"))?;
     let (frame, took) = joined.map_err(decode_error)?;
     Ok((
         match timestamp {
@@ -142,7 +146,7 @@ fn parse_bool(v: Option<&str>) -> Result<bool, ApiError> {
         None | Some("false") | Some("0") => Ok(false),
         Some("") | Some("true") | Some("1") => Ok(true),
         Some(other) => Err(ApiError::bad_request(
-            "bad_query",
+            ErrorCode::BadQuery,
             format!("async must be true or false, not `{other}`"),
         )),
     }
@@ -157,7 +161,8 @@ pub async fn post_frame(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let received = Instant::now();
-    let Query(query) = query.map_err(|e| ApiError::bad_request("bad_query", e.body_text()))?;
+    let Query(query) =
+        query.map_err(|e| ApiError::bad_request(ErrorCode::BadQuery, e.body_text()))?;
     let is_async = parse_bool(query.is_async.as_deref())?;
     let stream = app.stream(&id)?;
     if app.phase() != Phase::Running {
@@ -170,16 +175,7 @@ pub async fn post_frame(
     let (check, rx) = match result {
         Ok(v) => v,
         Err(e) => {
-            if matches!(
-                e.code,
-                "bad_frame"
-                    | "bad_frame_size"
-                    | "frame_too_large"
-                    | "bad_header"
-                    | "unsupported_media_type"
-                    | "body_too_large"
-                    | "bad_body"
-            ) {
+            if e.code.refuses_the_frame() {
                 app.metrics.dropped(&id, "decode_error", 1);
             }
             return Err(e);
@@ -235,7 +231,7 @@ async fn ingest_one(
         .map(|v| {
             v.trim().parse::<u64>().map_err(|_| {
                 ApiError::bad_request(
-                    "bad_header",
+                    ErrorCode::BadHeader,
                     format!("X-Frame-Id `{v}` is not a non-negative integer"),
                 )
             })
@@ -249,7 +245,7 @@ async fn ingest_one(
                 .filter(|t| t.is_finite())
                 .ok_or_else(|| {
                     ApiError::bad_request(
-                        "bad_header",
+                        ErrorCode::BadHeader,
                         format!("X-Frame-Timestamp `{v}` is not a number (seconds)"),
                     )
                 })
@@ -298,7 +294,7 @@ pub async fn ws_ingest(
     Path(id): Path<String>,
     ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
-    let ws = ws.map_err(|e| ApiError::bad_request("not_websocket", e.body_text()))?;
+    let ws = ws.map_err(|e| ApiError::bad_request(ErrorCode::NotWebsocket, e.body_text()))?;
     let stream = app.stream(&id)?;
     if app.phase() != Phase::Running {
         return Err(ApiError::unavailable("the service is shutting down"));
@@ -316,7 +312,7 @@ enum Reply {
 }
 
 fn error_reply(frame_id: Option<u64>, e: &ApiError) -> String {
-    json!({"type": "error", "frame_id": frame_id, "error": e.json()}).to_string()
+    Notice::Error { frame_id, error: e }.to_json()
 }
 
 async fn run_ingest(app: Arc<App>, stream: Arc<Stream>, socket: WebSocket) {
@@ -363,7 +359,7 @@ async fn run_ingest(app: Arc<App>, stream: Arc<Stream>, socket: WebSocket) {
                 }
                 Err(e) => Reply::Now(error_reply(
                     None,
-                    &ApiError::bad_request("bad_json", format!("frame header: {e}")),
+                    &ApiError::bad_request(ErrorCode::BadJson, format!("frame header: {e}")),
                 )),
             },
             WsMessage::Binary(bytes) => {
@@ -376,7 +372,7 @@ async fn run_ingest(app: Arc<App>, stream: Arc<Stream>, socket: WebSocket) {
                 match ws_frame(&app, &stream, header, bytes, received, overflow).await {
                     Ok((id, done)) => Reply::Later(done, id),
                     Err((id, e)) => {
-                        if e.code != "queue_full" {
+                        if e.code != ErrorCode::QueueFull {
                             app.metrics.dropped(stream.id(), "decode_error", 1);
                         }
                         Reply::Now(error_reply(id, &e))
@@ -413,11 +409,11 @@ async fn ws_frame(
     let fail = |e: ApiError| (fid, e);
     let format = match h.format.as_deref() {
         Some(f) => FrameFormat::parse(f).ok_or_else(|| {
-            fail(ApiError::bad_request("bad_header", format!("format `{f}` is not jpeg, png, gray8 or gray16le")))
+            fail(ApiError::bad_request(ErrorCode::BadHeader, format!("format `{f}` is not jpeg, png, gray8 or gray16le")))
         })?,
         None => FrameFormat::sniff(&bytes).ok_or_else(|| {
             fail(ApiError::bad_request(
-                "bad_header",
+                ErrorCode::BadHeader,
                 "not a JPEG or PNG; send a JSON header {\"format\", \"width\", \"height\"} before raw frames",
             ))
         })?,
@@ -431,13 +427,13 @@ async fn ws_frame(
         && (h.width.is_none() || h.height.is_none())
     {
         return Err(fail(ApiError::bad_request(
-            "bad_header",
+            ErrorCode::BadHeader,
             "raw frames need width and height in the header",
         )));
     }
     if let Some(t) = h.timestamp.filter(|t| !t.is_finite()) {
         return Err(fail(ApiError::bad_request(
-            "bad_header",
+            ErrorCode::BadHeader,
             format!("timestamp {t} is not finite"),
         )));
     }

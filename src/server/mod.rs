@@ -28,11 +28,11 @@ use std::sync::{Arc, RwLock};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use serde_json::{Map, Value};
+use serde_json::Value;
 use tokio::sync::{Semaphore, broadcast, watch};
 
 use crate::config::Config;
-use events::Message;
+use events::{Event, Message};
 use metrics::Metrics;
 use streams::Stream;
 
@@ -198,14 +198,9 @@ impl App {
     }
 
     /// Publishes a stream message (counted by type).
-    pub fn publish(
-        &self,
-        stream: &Stream,
-        kind: &'static str,
-        body: Map<String, Value>,
-    ) -> Arc<Message> {
-        self.metrics.events.with_label_values(&[kind]).inc();
-        stream.events.publish(kind, body)
+    pub fn publish(&self, stream: &Stream, event: &Event) -> Arc<Message> {
+        self.metrics.events.with_label_values(&[event.kind()]).inc();
+        stream.events.publish(event)
     }
 
     /// Graceful shutdown: stop taking frames, finish the accepted ones (up to the grace time),

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use axum::http::StatusCode;
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
 use crate::config::Config;
 use crate::detect::DetectorSpec;
 
@@ -34,7 +34,7 @@ pub fn check_scheme(url: &str) -> Result<(), ApiError> {
     let path = url.strip_prefix("file://").unwrap_or(url);
     match scheme(path) {
         Some(s) if !is_live(url) => Err(ApiError::bad_request(
-            "bad_source",
+            ErrorCode::BadSource,
             format!(
                 "source scheme `{s}` is not supported (use a file path or {})",
                 LIVE_SCHEMES.join(", ")
@@ -154,7 +154,7 @@ pub struct Policy {
 fn not_allowed(what: &str, keys: &str) -> ApiError {
     ApiError::new(
         StatusCode::FORBIDDEN,
-        "not_allowed",
+        ErrorCode::NotAllowed,
         format!(
             "this server does not allow that {what}, or it does not exist (the operator allows them with {keys})"
         ),
@@ -344,7 +344,7 @@ mod tests {
             "rtsp://cam/x",
         ] {
             let e = p.source(src).unwrap_err();
-            assert_eq!(e.json()["code"], "not_allowed", "{src}");
+            assert_eq!(e.code, ErrorCode::NotAllowed, "{src}");
         }
         let onnx = |s: &str| DetectorSpec::Onnx(s.into());
         assert!(p.detector("uavdet_ir", &onnx("uavdet_ir")).is_ok());

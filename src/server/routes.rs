@@ -16,7 +16,7 @@ use serde_json::{Value, json};
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
-use super::error::{ApiError, code_for_status};
+use super::error::{ApiError, ErrorCode, code_for_status};
 use super::{App, DefaultDetector, Phase, auth, ingest, streams, subscribe, web};
 
 /// Every route the service serves (method, path template); `api/openapi.yaml` documents exactly
@@ -121,7 +121,7 @@ async fn check_origin(State(app): State<Arc<App>>, req: Request, next: Next) -> 
     } else {
         ApiError::new(
             StatusCode::FORBIDDEN,
-            "origin_not_allowed",
+            ErrorCode::OriginNotAllowed,
             "requests from this page's origin are not allowed (server.allowed_origins)",
         )
         .into_response()
@@ -204,8 +204,9 @@ async fn track_requests(State(app): State<Arc<App>>, req: Request, next: Next) -
 /// The body of a JSON request, with body-limit and JSON errors answered as JSON.
 pub fn json_body(body: Result<Bytes, BytesRejection>) -> Result<Value, ApiError> {
     let bytes = body.map_err(super::error::body_error)?;
-    serde_json::from_slice(&bytes)
-        .map_err(|e| ApiError::bad_request("bad_json", format!("body is not valid JSON: {e}")))
+    serde_json::from_slice(&bytes).map_err(|e| {
+        ApiError::bad_request(ErrorCode::BadJson, format!("body is not valid JSON: {e}"))
+    })
 }
 
 async fn list_streams(State(app): State<Arc<App>>) -> Response {

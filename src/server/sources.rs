@@ -12,8 +12,8 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use serde_json::{Map, Value, json};
-
+use super::events::Event;
+use super::events::message::SourceReport;
 use super::policy::is_live;
 use super::streams::{Incoming, Pace, SourceStatus, Stream};
 use super::{App, Phase};
@@ -112,7 +112,7 @@ fn pass(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Handle) -
         Err(_) if stopped(app, stream) => return PassEnd::Stopped,
         Err(e) => return PassEnd::Failed(0, e),
     };
-    set_status(app, stream, "running", None, None);
+    set_status(app, stream, "running", None, Extra::None);
     let fps = spec.fps.or(src.info().fps).unwrap_or(25.0);
     let overflow = app.config.server.limits.overflow;
     let start = Instant::now();
@@ -172,12 +172,22 @@ fn pass(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Handle) -
     }
 }
 
+/// What a status report adds to the status itself.
+#[derive(Clone, Copy)]
+enum Extra {
+    None,
+    /// `ended`: frames of the pass.
+    Frames(u64),
+    /// `retrying`: seconds until the next attempt.
+    RetryIn(f64),
+}
+
 fn set_status(
     app: &App,
     stream: &Stream,
     status: &'static str,
     message: Option<String>,
-    extra: Option<Map<String, Value>>,
+    extra: Extra,
 ) {
     let attempts = {
         let mut st = stream.source_status.lock().expect("source lock");
@@ -189,20 +199,23 @@ fn set_status(
         s.message = message.clone();
         s.attempts
     };
-    let mut body = Map::new();
-    body.insert("status".into(), status.into());
-    body.insert(
-        "url".into(),
-        json!(stream.spec.source.as_ref().map(|s| s.url.clone())),
-    );
-    body.insert("message".into(), json!(message));
-    body.insert("attempt".into(), attempts.into());
-    if let Some(mut e) = extra {
-        body.append(&mut e);
-    }
+    let report = SourceReport {
+        status,
+        url: stream.spec.source.as_ref().map(|s| s.url.clone()),
+        message,
+        attempt: attempts,
+        retry_in_s: match extra {
+            Extra::RetryIn(s) => Some(s),
+            _ => None,
+        },
+        frames: match extra {
+            Extra::Frames(n) => Some(n),
+            _ => None,
+        },
+    };
     // After the stream's end message nothing more is published.
     if !*stream.ended.borrow() {
-        app.publish(stream, "source", body);
+        app.publish(stream, &Event::Source(report));
     }
 }
 
@@ -218,7 +231,7 @@ pub async fn run(app: Arc<App>, stream: Arc<Stream>) {
             &stream,
             "failed",
             Some("the source reader crashed".into()),
-            None,
+            Extra::None,
         );
     }
 }
@@ -232,12 +245,12 @@ fn supervise(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Hand
     loop {
         let end = pass(app, stream, handle);
         if stopped(app, stream) {
-            set_status(app, stream, "stopped", None, None);
+            set_status(app, stream, "stopped", None, Extra::None);
             return;
         }
         let (frames, message) = match end {
             PassEnd::Stopped => {
-                set_status(app, stream, "stopped", None, None);
+                set_status(app, stream, "stopped", None, Extra::None);
                 return;
             }
             PassEnd::Ended(n) => (n, None),
@@ -252,12 +265,8 @@ fn supervise(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Hand
                         .inc();
                     continue;
                 }
-                (None, _) => {
-                    let mut extra = Map::new();
-                    extra.insert("frames".into(), frames.into());
-                    set_status(app, stream, "ended", None, Some(extra));
-                }
-                (Some(m), _) => set_status(app, stream, "failed", Some(m.clone()), None),
+                (None, _) => set_status(app, stream, "ended", None, Extra::Frames(frames)),
+                (Some(m), _) => set_status(app, stream, "failed", Some(m.clone()), Extra::None),
             }
             return;
         }
@@ -272,25 +281,23 @@ fn supervise(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Hand
                 stream,
                 "failed",
                 message.or(Some("the live source ended".into())),
-                None,
+                Extra::None,
             );
             return;
         }
-        let mut extra = Map::new();
-        extra.insert("retry_in_s".into(), json!(backoff));
         set_status(
             app,
             stream,
             "retrying",
             message.or(Some("the live source ended".into())),
-            Some(extra),
+            Extra::RetryIn(backoff),
         );
         app.metrics
             .source_restarts
             .with_label_values(&[stream.id()])
             .inc();
         if !sleep_while_running(app, stream, Duration::from_secs_f64(backoff)) {
-            set_status(app, stream, "stopped", None, None);
+            set_status(app, stream, "stopped", None, Extra::None);
             return;
         }
         backoff = (backoff * 2.0).min(cfg.backoff_max_s);

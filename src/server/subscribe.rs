@@ -15,8 +15,8 @@ use futures_util::{SinkExt, StreamExt};
 use serde::Deserialize;
 use tokio::sync::broadcast::{self, error::RecvError};
 
-use super::error::ApiError;
-use super::events::{self, Message};
+use super::error::{ApiError, ErrorCode};
+use super::events::{Message, Notice};
 use super::streams::Stream;
 use super::{App, Phase, SocketGuard};
 
@@ -45,7 +45,7 @@ fn reserve(count: &std::sync::atomic::AtomicUsize, max: usize, what: &str) -> Re
 fn too_many(what: &str, max: usize) -> ApiError {
     ApiError::new(
         StatusCode::TOO_MANY_REQUESTS,
-        "too_many_subscribers",
+        ErrorCode::TooManySubscribers,
         format!("{what} has {max} subscribers (server.limits.subscribers_per_stream)"),
     )
     .with_retry_after(5)
@@ -58,8 +58,8 @@ pub async fn stream_events(
     query: Result<Query<EventsQuery>, axum::extract::rejection::QueryRejection>,
     ws: WsUpgrade,
 ) -> Result<Response, ApiError> {
-    let Query(q) = query.map_err(|e| ApiError::bad_request("bad_query", e.body_text()))?;
-    let ws = ws.map_err(|e| ApiError::bad_request("not_websocket", e.body_text()))?;
+    let Query(q) = query.map_err(|e| ApiError::bad_request(ErrorCode::BadQuery, e.body_text()))?;
+    let ws = ws.map_err(|e| ApiError::bad_request(ErrorCode::NotWebsocket, e.body_text()))?;
     let stream = app.stream(&id)?;
     let max = app.config.server.limits.subscribers_per_stream;
     reserve(&stream.subscribers, max, &format!("stream `{id}`"))?;
@@ -67,9 +67,15 @@ pub async fn stream_events(
     let sub = stream.events.subscribe(q.since);
     Ok(ws.on_upgrade(move |socket| async move {
         let _guard = SocketGuard::new(&app);
-        let mut first = vec![events::hello(Some(&id), Some(sub.next_seq))];
+        let mut first = vec![
+            Notice::Hello {
+                stream: Some(&id),
+                next_seq: Some(sub.next_seq),
+            }
+            .to_json(),
+        ];
         if let Some((from, to)) = sub.gap {
-            first.push(events::gap(&id, from, to));
+            first.push(Notice::gap(&id, from, to).to_json());
         }
         first.extend(sub.backlog.iter().map(|m| m.json.as_str().to_string()));
         pump(&app, Some(&stream), &id, first, sub.rx, socket).await;
@@ -84,14 +90,14 @@ pub async fn all_events(
     query: Result<Query<EventsQuery>, axum::extract::rejection::QueryRejection>,
     ws: WsUpgrade,
 ) -> Result<Response, ApiError> {
-    let Query(q) = query.map_err(|e| ApiError::bad_request("bad_query", e.body_text()))?;
+    let Query(q) = query.map_err(|e| ApiError::bad_request(ErrorCode::BadQuery, e.body_text()))?;
     if q.since.is_some() {
         return Err(ApiError::bad_request(
-            "bad_query",
+            ErrorCode::BadQuery,
             "since= is per stream: use /v1/streams/{id}/events?since=SEQ",
         ));
     }
-    let ws = ws.map_err(|e| ApiError::bad_request("not_websocket", e.body_text()))?;
+    let ws = ws.map_err(|e| ApiError::bad_request(ErrorCode::NotWebsocket, e.body_text()))?;
     let max = app.config.server.limits.subscribers_per_stream;
     reserve(&app.global_subscribers, max, "/v1/events")?;
     app.metrics.subscribers.with_label_values(&["_all"]).inc();
@@ -102,7 +108,13 @@ pub async fn all_events(
             &app,
             None,
             "_all",
-            vec![events::hello(None, None)],
+            vec![
+                Notice::Hello {
+                    stream: None,
+                    next_seq: None,
+                }
+                .to_json(),
+            ],
             rx,
             socket,
         )
@@ -134,7 +146,11 @@ async fn pump(
     let stream_name = stream.map(|s| s.id().to_string());
     let send_lag = |n: u64| {
         lagged.inc_by(n);
-        events::lagged(stream_name.as_deref(), n)
+        Notice::Lagged {
+            stream: stream_name.as_deref(),
+            missed: n,
+        }
+        .to_json()
     };
     let reason = loop {
         let ended_fut = async {

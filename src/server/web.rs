@@ -11,7 +11,7 @@ use axum::routing::get;
 
 use super::App;
 use super::decode::encode_jpeg;
-use super::error::ApiError;
+use super::error::{ApiError, ErrorCode};
 
 const INDEX_HTML: &str = include_str!("web/index.html");
 const APP_JS: &str = include_str!("web/app.js");
@@ -60,9 +60,19 @@ pub async fn latest_frame(
         tokio::task::spawn_blocking(move || encode_jpeg(&frame, 80).map(|j| (j, frame.index)))
             .await
             .map_err(|e| {
-                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    ErrorCode::Internal,
+                    e.to_string(),
+                )
             })?
-            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "encode_failed", e))?;
+            .map_err(|e| {
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    ErrorCode::EncodeFailed,
+                    e,
+                )
+            })?;
     let (bytes, index) = jpeg;
     Ok((
         [

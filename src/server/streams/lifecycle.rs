@@ -13,7 +13,7 @@ use super::spec::parse_spec;
 use super::worker::run_worker;
 use super::{IngestState, Stream, now_unix};
 use crate::server::App;
-use crate::server::error::ApiError;
+use crate::server::error::{ApiError, ErrorCode};
 use crate::server::events::{EventLog, EventState};
 use crate::server::state::{Persisted, SavedStream};
 
@@ -46,7 +46,11 @@ pub async fn create(
         tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2))
             .await
             .map_err(|e| {
-                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    ErrorCode::Internal,
+                    e.to_string(),
+                )
             })??
     };
     let (first_seq, id_base) = creation
@@ -110,14 +114,14 @@ pub async fn create(
         if streams.contains_key(stream.id()) {
             return Err(ApiError::new(
                 StatusCode::CONFLICT,
-                "stream_exists",
+                ErrorCode::StreamExists,
                 format!("stream `{}` exists already", stream.id()),
             ));
         }
         if streams.len() >= limits.streams {
             return Err(ApiError::new(
                 StatusCode::TOO_MANY_REQUESTS,
-                "too_many_streams",
+                ErrorCode::TooManyStreams,
                 format!(
                     "{} streams exist (server.limits.streams); delete one first",
                     streams.len()
@@ -132,7 +136,7 @@ pub async fn create(
             tracing::error!(stream = stream.id(), error = %e, "cannot save the stream's state");
             return Err(ApiError::new(
                 StatusCode::INTERNAL_SERVER_ERROR,
-                "state_unavailable",
+                ErrorCode::StateUnavailable,
                 "the stream cannot be saved (server.state_dir); see the server log",
             ));
         }

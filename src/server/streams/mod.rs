@@ -21,13 +21,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use axum::http::StatusCode;
-use serde_json::Map;
 use tokio::sync::{Notify, watch};
 
 use super::App;
 use super::config::Overflow;
-use super::error::ApiError;
-use super::events::{EventLog, Message};
+use super::error::{ApiError, ErrorCode};
+use super::events::{Event, EventLog, Message};
 use crate::core::Frame;
 
 /// A frame's outcome as its sender waits for it: the published `frame` message, or why not.
@@ -149,7 +148,7 @@ impl Stream {
     pub fn queue_full_error(&self) -> ApiError {
         ApiError::new(
             StatusCode::TOO_MANY_REQUESTS,
-            "queue_full",
+            ErrorCode::QueueFull,
             format!(
                 "stream `{}` has {} frames waiting (server.limits.queue_depth); retry later",
                 self.id(),
@@ -162,7 +161,8 @@ impl Stream {
     /// Checks an incoming frame id (`None` = the server numbers it) against the last one.
     pub fn check_id(&self, frame_id: Option<u64>, hash: u64) -> Result<IdCheck, ApiError> {
         let st = self.ingest.lock().expect("ingest lock");
-        let conflict = |m: String| ApiError::new(StatusCode::CONFLICT, "frame_id_conflict", m);
+        let conflict =
+            |m: String| ApiError::new(StatusCode::CONFLICT, ErrorCode::FrameIdConflict, m);
         let Some(id) = frame_id else {
             return Ok(IdCheck::New(st.next_id.unwrap_or(0)));
         };
@@ -197,7 +197,7 @@ impl Stream {
         failed.as_ref().map(|why| {
             ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
-                "stream_failed",
+                ErrorCode::StreamFailed,
                 format!(
                     "stream `{}` cannot process frames: {why}; delete it and create it again",
                     self.id()
@@ -232,7 +232,7 @@ impl Stream {
                 if st.next_id.is_some_and(|n| n != id) {
                     return Err(ApiError::new(
                         StatusCode::CONFLICT,
-                        "frame_id_conflict",
+                        ErrorCode::FrameIdConflict,
                         format!(
                             "frame id {id} is not the next one ({})",
                             st.next_id.unwrap_or(0)
@@ -288,7 +288,7 @@ impl Stream {
                         app.metrics.dropped(self.id(), "queue_full_oldest", 1);
                         old.done.send_replace(Some(Err(ApiError::new(
                             StatusCode::SERVICE_UNAVAILABLE,
-                            "dropped",
+                            ErrorCode::Dropped,
                             "dropped from a full queue for a newer frame (overflow = drop_oldest)",
                         ))));
                         dropped_oldest = Some(old.frame_id);
@@ -324,11 +324,8 @@ impl Stream {
         }
     }
 
-    fn publish_dropped(&self, app: &App, frame_id: u64, reason: &str) {
-        let mut m = Map::new();
-        m.insert("frame_id".into(), frame_id.into());
-        m.insert("reason".into(), reason.into());
-        app.publish(self, "dropped", m);
+    fn publish_dropped(&self, app: &App, frame_id: u64, reason: &'static str) {
+        app.publish(self, &Event::Dropped { frame_id, reason });
     }
 
     async fn pop(&self) -> Option<Job> {

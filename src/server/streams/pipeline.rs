@@ -7,7 +7,7 @@ use crate::core::{Detection, FrameWindow, InputSize};
 use crate::detect::{self, DetectError, Detector, DetectorOutput, DetectorSpec};
 use crate::pipeline::{DetectStage, Pipeline};
 use crate::server::App;
-use crate::server::error::ApiError;
+use crate::server::error::{ApiError, ErrorCode};
 use crate::track;
 
 /// Keeps at most `max` detections (highest scores): the `server.limits.detections_per_frame`
@@ -54,18 +54,18 @@ pub(super) fn build_pipeline(
     app: &App,
 ) -> Result<(Pipeline, Vec<String>), ApiError> {
     let parsed = DetectorSpec::from_str(&spec.detector)
-        .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadDetector, e.to_string()))?;
     let det = detect::build(&parsed, &spec.name, &spec.config)
-        .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadDetector, e.to_string()))?;
     let names = det.class_names().to_vec();
     // As the CLI does: ByteTrack-family buffers follow the source's declared frame rate.
     let stream = track::StreamInfo {
         frame_rate: spec.source.as_ref().and_then(|s| s.fps),
     };
     let tracker = track::build_for_stream(&spec.tracker, &spec.config.trackers(), &names, &stream)
-        .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
     let motion = track::motion_for(&spec.tracker, &spec.config.trackers())
-        .map_err(|e| ApiError::bad_request("bad_tracker", e.to_string()))?;
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
     let limited = LimitedDetector {
         inner: det,
         max: spec.config.server.limits.detections_per_frame,

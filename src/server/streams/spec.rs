@@ -8,7 +8,7 @@ use serde_json::Value;
 use crate::config::{Config, ConfigError};
 use crate::detect::DetectorSpec;
 use crate::server::App;
-use crate::server::error::ApiError;
+use crate::server::error::{ApiError, ErrorCode};
 use crate::track;
 
 /// Keys a stream definition may have.
@@ -72,9 +72,9 @@ fn valid_id(id: &str) -> bool {
 /// `trusted`: the operator's own (`[[streams]]` of the config), whose sources and detectors the
 /// allow-lists do not restrict.
 pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, ApiError> {
-    let obj = body
-        .as_object()
-        .ok_or_else(|| ApiError::bad_request("bad_json", "a stream definition is a JSON object"))?;
+    let obj = body.as_object().ok_or_else(|| {
+        ApiError::bad_request(ErrorCode::BadJson, "a stream definition is a JSON object")
+    })?;
     let mut unknown: Vec<String> = obj
         .keys()
         .filter(|k| !STREAM_KEYS.contains(&k.as_str()))
@@ -85,7 +85,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
             None | Some(Value::Null) => Ok(None),
             Some(Value::String(s)) => Ok(Some(s.clone())),
             Some(_) => Err(ApiError::bad_request(
-                "bad_field",
+                ErrorCode::BadField,
                 format!("`{key}` must be a string"),
             )),
         }
@@ -93,7 +93,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
     let id = match string("id")? {
         Some(id) if !valid_id(&id) => {
             return Err(ApiError::bad_request(
-                "bad_field",
+                ErrorCode::BadField,
                 "`id` must be 1-64 characters of A-Z a-z 0-9 - _ .",
             ));
         }
@@ -109,7 +109,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
         || name.contains(['/', '\\', '\0'])
     {
         return Err(ApiError::bad_request(
-            "bad_field",
+            ErrorCode::BadField,
             "`name` must be 1-256 characters, without / or \\, and not . or ..",
         ));
     }
@@ -126,7 +126,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
                     .find(|s| k == *s || k.starts_with(&format!("{s}.")))
                 {
                     return Err(ApiError::bad_request(
-                        "bad_field",
+                        ErrorCode::BadField,
                         format!(
                             "`config.{section}` cannot be set per stream (it is the operator's: the service's own config)"
                         ),
@@ -134,7 +134,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
                 }
                 let v = toml::Value::try_from(v).map_err(|e| {
                     ApiError::bad_request(
-                        "bad_field",
+                        ErrorCode::BadField,
                         format!("config `{k}`: {e} (null is not a value)"),
                     )
                 })?;
@@ -143,7 +143,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
         }
         Some(_) => {
             return Err(ApiError::bad_request(
-                "bad_field",
+                ErrorCode::BadField,
                 "`config` must be an object of config sections, e.g. {\"mdtc\": {\"det_thresh\": 0.3}}",
             ));
         }
@@ -162,7 +162,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
         }
         Some(_) => {
             return Err(ApiError::bad_request(
-                "bad_field",
+                ErrorCode::BadField,
                 "`target_classes` must be an array of class names",
             ));
         }
@@ -173,11 +173,11 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
             unknown.extend(keys.into_iter().map(|k| format!("config.{k}")));
             None
         }
-        Err(e) => return Err(ApiError::bad_request("bad_config", e.to_string())),
+        Err(e) => return Err(ApiError::bad_request(ErrorCode::BadConfig, e.to_string())),
     };
     if !unknown.is_empty() {
         return Err(ApiError::bad_request(
-            "unknown_keys",
+            ErrorCode::UnknownKeys,
             format!(
                 "unknown keys: {} (stream keys: {})",
                 unknown.join(", "),
@@ -188,25 +188,25 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
     let config = config.expect("no unknown keys means a config");
     let tracker = config.pipeline.tracker.clone();
     if let Err(e) = track::entry(&tracker) {
-        return Err(ApiError::bad_request("bad_tracker", e.to_string()));
+        return Err(ApiError::bad_request(ErrorCode::BadTracker, e.to_string()));
     }
     let detector = string("detector")?
         .filter(|d| !d.is_empty())
         .or_else(|| Some(app.config.server.default_detector.clone()).filter(|d| !d.is_empty()))
         .ok_or_else(|| {
             ApiError::bad_request(
-                "bad_detector",
+                ErrorCode::BadDetector,
                 "`detector` is required (no server.default_detector is configured), e.g. \"replay:DIR\"",
             )
         })?;
     let detector_spec = DetectorSpec::from_str(&detector)
-        .map_err(|e| ApiError::bad_request("bad_detector", e.to_string()))?;
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadDetector, e.to_string()))?;
     let source = match string("source")? {
         None => {
             for k in ["pace", "loop", "fps"] {
                 if obj.get(k).is_some_and(|v| !v.is_null()) {
                     return Err(ApiError::bad_request(
-                        "bad_field",
+                        ErrorCode::BadField,
                         format!("`{k}` applies only to a stream with a `source`"),
                     ));
                 }
@@ -219,7 +219,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
                 Some("max") => Pace::Max,
                 Some(other) => {
                     return Err(ApiError::bad_request(
-                        "bad_field",
+                        ErrorCode::BadField,
                         format!("`pace` is realtime or max, not `{other}`"),
                     ));
                 }
@@ -229,7 +229,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
                 Some(Value::Bool(b)) => *b,
                 Some(_) => {
                     return Err(ApiError::bad_request(
-                        "bad_field",
+                        ErrorCode::BadField,
                         "`loop` must be true or false",
                     ));
                 }
@@ -240,7 +240,10 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
                     v.as_f64()
                         .filter(|f| f.is_finite() && *f > 0.0)
                         .ok_or_else(|| {
-                            ApiError::bad_request("bad_field", "`fps` must be a positive number")
+                            ApiError::bad_request(
+                                ErrorCode::BadField,
+                                "`fps` must be a positive number",
+                            )
                         })?,
                 ),
             };

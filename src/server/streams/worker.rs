@@ -5,14 +5,14 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use axum::http::StatusCode;
-use serde_json::{Map, json};
 
 use super::pipeline::build_pipeline;
 use super::{Job, Stream, now_unix};
 use crate::pipeline::Pipeline;
 use crate::server::App;
-use crate::server::error::ApiError;
-use crate::server::events::EventState;
+use crate::server::error::{ApiError, ErrorCode};
+use crate::server::events::message::{FrameReport, LatencyMs, StopReason};
+use crate::server::events::{At, Event, EventState};
 
 /// The per-stream worker: frames in order, each on a pooled worker; then the stream's end.
 pub(super) async fn run_worker(
@@ -56,17 +56,18 @@ pub(super) async fn run_worker(
             Ok(Some((p, Ok(result)))) => {
                 pipeline = Some(p);
                 let t0 = Instant::now();
-                let conv_out = conv.convert(&result.output);
+                let at = At {
+                    frame_id,
+                    timestamp: frame.timestamp,
+                };
+                let conv_out = conv.convert(&result.output, at);
+                let active_tracks = conv_out.active_tracks();
                 if let Some(p) = &stream.persisted {
                     p.reserve_track_id(conv.max_track_id());
                 }
-                *stream.target_present.lock().expect("target lock") =
-                    Some(conv_out.active_tracks > 0);
-                for (kind, body) in conv_out.transitions {
-                    let mut body = body;
-                    body.insert("frame_id".into(), frame_id.into());
-                    body.insert("timestamp".into(), json!(frame.timestamp));
-                    app.publish(&stream, kind, body);
+                *stream.target_present.lock().expect("target lock") = Some(active_tracks > 0);
+                for event in &conv_out.transitions {
+                    app.publish(&stream, event);
                 }
                 let now = Instant::now();
                 let fps = stream.fps_tick(now);
@@ -74,52 +75,44 @@ pub(super) async fn run_worker(
                 // frame as it is.
                 let (iw, ih) = result
                     .input_size
-                    .map_or((i64::from(frame.width()), i64::from(frame.height())), |s| {
-                        (i64::from(s.width), i64::from(s.height))
-                    });
+                    .map_or((frame.width(), frame.height()), |s| (s.width, s.height));
                 let m = &app.metrics;
                 if let Some(g) = result.gflops {
                     m.detector_gflops.with_label_values(&[&id]).inc_by(g);
                 }
                 m.detector_input_pixels
                     .with_label_values(&[&id, "width"])
-                    .set(iw);
+                    .set(i64::from(iw));
                 m.detector_input_pixels
                     .with_label_values(&[&id, "height"])
-                    .set(ih);
+                    .set(i64::from(ih));
                 m.active_tracks
                     .with_label_values(&[&id])
-                    .set(conv_out.active_tracks as i64);
+                    .set(active_tracks as i64);
                 m.stream_fps.with_label_values(&[&id]).set(fps);
                 let total = received.elapsed();
                 let ms = |d: Duration| (d.as_secs_f64() * 1e6).round() / 1000.0;
-                let mut body = Map::new();
-                body.insert("frame_id".into(), frame_id.into());
-                body.insert("timestamp".into(), json!(frame.timestamp));
-                body.insert(
-                    "server_time".into(),
-                    json!((now_unix() * 1000.0).round() / 1000.0),
-                );
-                body.insert("width".into(), frame.width().into());
-                body.insert("height".into(), frame.height().into());
-                let mut fields = conv_out.fields;
-                body.append(&mut fields);
-                body.insert("detections".into(), result.detections.into());
-                body.insert("input_size".into(), json!([iw, ih]));
-                body.insert(
-                    "latency_ms".into(),
-                    json!({
-                        "queue": ms(queued),
-                        "decode": ms(decode),
-                        "resize": ms(result.resize_time),
-                        "session_wait": ms(result.session_wait),
-                        "detect": ms(result.detect_time),
-                        "track": ms(result.track_time),
-                        "total": ms(total),
-                    }),
-                );
-                body.insert("fps".into(), json!((fps * 100.0).round() / 100.0));
-                let msg = app.publish(&stream, "frame", body);
+                let report = FrameReport {
+                    frame_id,
+                    timestamp: frame.timestamp,
+                    server_time: (now_unix() * 1000.0).round() / 1000.0,
+                    width: frame.width(),
+                    height: frame.height(),
+                    tracks: conv_out.tracks,
+                    detections: result.detections,
+                    input_size: [iw, ih],
+                    latency_ms: LatencyMs {
+                        queue: ms(queued),
+                        decode: ms(decode),
+                        resize: ms(result.resize_time),
+                        session_wait: ms(result.session_wait),
+                        detect: ms(result.detect_time),
+                        track: ms(result.track_time),
+                        total: ms(total),
+                    },
+                    fps: (fps * 100.0).round() / 100.0,
+                };
+                let msg = app.publish(&stream, &Event::Frame(Box::new(report)));
                 let events_time = t0.elapsed();
                 for (stage, d) in [
                     ("queue", queued),
@@ -145,13 +138,16 @@ pub(super) async fn run_worker(
                 app.metrics.dropped(&id, "pipeline_error", 1);
                 let err = ApiError::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
-                    "pipeline_error",
+                    ErrorCode::PipelineError,
                     e.to_string(),
                 );
-                let mut body = Map::new();
-                body.insert("frame_id".into(), frame_id.into());
-                body.insert("error".into(), err.json());
-                app.publish(&stream, "error", body);
+                app.publish(
+                    &stream,
+                    &Event::Error {
+                        frame_id,
+                        error: err.clone(),
+                    },
+                );
                 Err(err)
             }
             Ok(None) => {
@@ -161,7 +157,7 @@ pub(super) async fn run_worker(
                 Err(stream.failed_error().unwrap_or_else(|| {
                     ApiError::new(
                         StatusCode::SERVICE_UNAVAILABLE,
-                        "stream_failed",
+                        ErrorCode::StreamFailed,
                         "the stream has no pipeline",
                     )
                 }))
@@ -172,15 +168,22 @@ pub(super) async fn run_worker(
                 app.metrics.dropped(&id, "pipeline_error", 1);
                 let err = ApiError::new(
                     StatusCode::INTERNAL_SERVER_ERROR,
-                    "pipeline_panic",
+                    ErrorCode::PipelinePanic,
                     "the pipeline failed on this frame and was restarted (tracks restart too)",
                 );
-                let mut body = Map::new();
-                body.insert("frame_id".into(), frame_id.into());
-                body.insert("error".into(), err.json());
-                app.publish(&stream, "error", body);
-                for (kind, body) in conv.finish("pipeline_restarted") {
-                    app.publish(&stream, kind, body);
+                app.publish(
+                    &stream,
+                    &Event::Error {
+                        frame_id,
+                        error: err.clone(),
+                    },
+                );
+                let at = At {
+                    frame_id,
+                    timestamp: frame.timestamp,
+                };
+                for event in conv.finish(StopReason::PipelineRestarted, at) {
+                    app.publish(&stream, &event);
                 }
                 let (app2, spec2) = (app.clone(), stream.spec.clone());
                 match tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2)).await {
@@ -202,20 +205,23 @@ pub(super) async fn run_worker(
     }
     // Closed and drained: end what is reported, then tell subscribers to close.
     let reason = if app.phase() == crate::server::Phase::Running {
-        "stream_deleted"
+        StopReason::StreamDeleted
     } else {
-        "shutdown"
+        StopReason::Shutdown
     };
-    for (kind, mut body) in conv.finish(reason) {
-        body.insert(
-            "frame_id".into(),
-            json!(stream.last_frame_id.load(Ordering::SeqCst)),
-        );
-        app.publish(&stream, kind, body);
+    let last = At {
+        frame_id: stream.last_frame_id.load(Ordering::SeqCst),
+        timestamp: stream
+            .latest
+            .lock()
+            .expect("latest lock")
+            .as_ref()
+            .and_then(|f| f.timestamp),
+    };
+    for event in conv.finish(reason, last) {
+        app.publish(&stream, &event);
     }
-    let mut body = Map::new();
-    body.insert("reason".into(), reason.into());
-    app.publish(&stream, "stream_end", body);
+    app.publish(&stream, &Event::StreamEnd { reason });
     stream.busy.store(false, Ordering::SeqCst);
     stream.idle.notify_waiters();
     stream.ended.send_replace(true);
@@ -270,18 +276,21 @@ mod tests {
         }
         // Frame 2: the tracker panics; the frame is answered, the pipeline rebuilt.
         let err = send(&app, &stream, 2).await.unwrap().unwrap_err();
-        assert_eq!(err.code, "pipeline_panic");
+        assert_eq!(err.code, ErrorCode::PipelinePanic);
         assert!(stream.failed.lock().unwrap().is_none());
         assert!(send(&app, &stream, 3).await.unwrap().is_ok(), "rebuilt");
         // Frame 4 panics again, and now the rebuild fails (its detections are gone).
         drop(dets);
         let err = send(&app, &stream, 4).await.unwrap().unwrap_err();
-        assert_eq!(err.code, "pipeline_panic");
+        assert_eq!(err.code, ErrorCode::PipelinePanic);
         assert!(stream.failed.lock().unwrap().is_some());
         // From then on ingest refuses frames with one clear error instead of queueing them.
         for n in 5..7 {
             let err = send(&app, &stream, n).await.unwrap_err();
-            assert_eq!((err.status.as_u16(), err.code), (503, "stream_failed"));
+            assert_eq!(
+                (err.status.as_u16(), err.code),
+                (503, ErrorCode::StreamFailed)
+            );
         }
         assert_eq!(stream.describe(&app)["state"], "failed");
     }
