@@ -46,6 +46,7 @@ fn bench_updates(c: &mut Criterion) {
         timestamp: None,
         dt: None,
         camera_motion: None,
+        embeddings: None,
     };
     for tracker in uavtrack::track::REGISTRY
         .iter()

@@ -3,6 +3,7 @@
 //! One per-stream [`pipeline`] (source -> detector -> tracker -> result) serves the CLI and the
 //! server. Algorithm code is pure; I/O lives in [`source`], the server and the CLI writers.
 
+pub mod appearance;
 pub mod cli;
 pub mod config;
 pub mod core;

@@ -13,6 +13,7 @@ use thiserror::Error;
 
 pub use self::detect::DetectStage;
 pub use self::history::FrameHistory;
+use crate::appearance::Embedder;
 use crate::core::{Frame, FrameMeta, InputSize};
 use crate::detect::{DetectError, Detector, DetectorOutput};
 use crate::motion::MotionCompensator;
@@ -53,11 +54,13 @@ pub enum PipelineError {
     TrackerNeedsPixels,
 }
 
-/// Detection stage, camera-motion estimator and tracker of one stream. State (frame history,
-/// the estimator's previous frame, track ids, filters) lives here, per stream.
+/// Detection stage, camera-motion estimator, embedder and tracker of one stream. State (frame
+/// history, the estimator's previous frame, track ids, filters) lives here, per stream.
 pub struct Pipeline {
     detect: DetectStage,
     motion: Box<dyn MotionCompensator>,
+    /// Appearance of the detections, for trackers that associate by it.
+    embedder: Option<Box<dyn Embedder>>,
     tracker: Box<dyn Tracker>,
     /// Index and timestamp of the previous frame: continuity for the estimator and `dt`.
     previous: Option<(u64, Option<f64>)>,
@@ -72,9 +75,16 @@ impl Pipeline {
         Self {
             detect,
             motion,
+            embedder: None,
             tracker,
             previous: None,
         }
+    }
+
+    /// Embeds every frame's detections (frames with pixels) for the tracker.
+    pub fn with_embedder(mut self, embedder: Box<dyn Embedder>) -> Self {
+        self.embedder = Some(embedder);
+        self
     }
 
     pub fn detector(&self) -> &dyn Detector {
@@ -126,6 +136,17 @@ impl Pipeline {
         ctx.dt = match (previous, ctx.timestamp) {
             (Some((_, Some(before))), Some(now)) if continues => Some(now - before),
             _ => None,
+        };
+        let embeddings = match (&mut self.embedder, ctx.frame) {
+            (Some(embedder), Some(frame)) => {
+                let boxes: Vec<_> = detected.detections.iter().map(|d| d.bbox).collect();
+                Some(embedder.embed(frame, &boxes))
+            }
+            _ => None,
+        };
+        let ctx = FrameContext {
+            embeddings: embeddings.as_deref(),
+            ..ctx
         };
         let start = Instant::now();
         let output = self.tracker.update(&ctx, &detected.detections);
@@ -236,5 +257,75 @@ mod tests {
         );
         assert!(seen.iter().all(|s| s.1));
         assert_eq!(*resets.lock().unwrap(), 2, "at the start and after the gap");
+    }
+
+    /// The same two boxes on every frame.
+    struct TwoBoxes(Vec<String>);
+
+    impl Detector for TwoBoxes {
+        fn class_names(&self) -> &[String] {
+            &self.0
+        }
+        fn native_size(&self) -> Option<InputSize> {
+            None
+        }
+        fn detect(
+            &mut self,
+            _: FrameWindow<'_>,
+            _: Option<InputSize>,
+        ) -> Result<DetectorOutput, DetectError> {
+            let b = |x| Detection::new(crate::core::BBox::from_xywh(x, 1.0, 4.0, 4.0), 0.9, 0);
+            Ok(DetectorOutput {
+                detections: vec![b(1.0), b(9.0)],
+                ..DetectorOutput::default()
+            })
+        }
+    }
+
+    /// Per frame: (vectors, their length) the context carried, if any.
+    type SeenEmbeddings = Arc<Mutex<Vec<Option<(usize, usize)>>>>;
+
+    struct EmbeddingProbe(SeenEmbeddings);
+
+    impl Tracker for EmbeddingProbe {
+        fn update(&mut self, ctx: &FrameContext<'_>, dets: &[Detection]) -> TrackerOutput {
+            let seen = ctx.embeddings.map(|e| {
+                assert_eq!(e.len(), dets.len(), "one vector per detection");
+                (e.len(), e[0].len())
+            });
+            self.0.lock().unwrap().push(seen);
+            TrackerOutput::Single(TargetResult::absent())
+        }
+        fn needs_pixels(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn the_stream_embedder_describes_every_detection_for_the_tracker() {
+        let frame = || {
+            let px = (0..16 * 8).map(|i| (i * 7 % 251) as u8).collect();
+            Frame::new(0, 16, 8, Pixels::Gray8(px)).unwrap()
+        };
+        let pipeline = |embedder: Option<crate::appearance::GreyPatch>| {
+            let seen = SeenEmbeddings::default();
+            let stage = DetectStage::new(Box::new(TwoBoxes(vec!["drone".into()])), None, 1.0);
+            let mut p = Pipeline::new(
+                stage,
+                Box::new(crate::motion::NoMotion),
+                Box::new(EmbeddingProbe(Arc::clone(&seen))),
+            );
+            if let Some(e) = embedder {
+                p = p.with_embedder(Box::new(e));
+            }
+            p.process(&frame()).unwrap();
+            seen.lock().unwrap().clone()
+        };
+        let patch = crate::appearance::GreyPatch {
+            width: 4,
+            height: 2,
+        };
+        assert_eq!(pipeline(Some(patch)), [Some((2, 8))]);
+        assert_eq!(pipeline(None), [None]);
     }
 }

@@ -66,6 +66,7 @@ mod tests {
             timestamp: None,
             dt: None,
             camera_motion: None,
+            embeddings: None,
         };
         let b = |x| BBox::from_xywh(x, 0.0, 2.0, 2.0);
         let dets = [

@@ -21,6 +21,7 @@ pub use lifecycle::{EndReason, EndedTrack, MultiOutput, Track, TrackState};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::appearance::Embedding;
 use crate::config::TrackerConfigs;
 use crate::core::{BBox, ClassId, Detection, Frame, FrameMeta};
 use crate::motion::{Affine, GmcMethod, MotionCompensator};
@@ -41,6 +42,9 @@ pub struct FrameContext<'a> {
     /// The camera's motion from the previous frame to this one, as the stream's
     /// [`crate::motion::MotionCompensator`] estimated it; `None` = none known (identity).
     pub camera_motion: Option<Affine>,
+    /// One appearance vector per detection, in the detections' order, when the stream has an
+    /// [`crate::appearance::Embedder`] and the frame has pixels.
+    pub embeddings: Option<&'a [Embedding]>,
 }
 
 impl<'a> FrameContext<'a> {

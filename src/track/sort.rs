@@ -247,6 +247,7 @@ pub(crate) mod tests {
         timestamp: None,
         dt: None,
         camera_motion: None,
+        embeddings: None,
     };
 
     pub(crate) fn det(x: f64, y: f64, score: f32) -> Detection {
@@ -288,6 +289,7 @@ pub(crate) mod tests {
             timestamp: None,
             dt: None,
             camera_motion: None,
+            embeddings: None,
         };
         let dets = [det(0.0, 0.0, 0.9), det(100.0, 0.0, 0.2)];
         let count = |s: &mut Sort| match s.update(&ctx, &dets) {
@@ -411,6 +413,7 @@ pub(crate) mod tests {
             timestamp: None,
             dt: None,
             camera_motion: None,
+            embeddings: None,
         };
         let bad = [
             Detection::new(BBox::from_xywh(f64::NAN, 0.0, 5.0, 5.0), 0.9, 0),
