@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Anti-UAV figures of the single-target trackers on the ir-drone val split (or train, for tuning).
+"""Anti-UAV figures of the single-target trackers on a val split (or train, for tuning).
 
 Detections: `uavtrack simulate-detections` on the val labels (seeded), until the project's own
 detector exists. Runs the detector-only baseline, MDTC with paper defaults and each variant of
@@ -7,7 +7,7 @@ the ablation, scores them with `uavtrack eval antiuav`, DRONE videos and the oth
 AIRPLANE, HELICOPTER: false alarms) separately, and prints markdown tables.
 
     python3 benchmarks/antiuav_val.py [--shared ../shared] [--seed 0] [--out out/bench-antiuav]
-        [--split val|train] [--per-class N] [--videos LIST] [--detector SPEC | --dets DIR]
+        [--data ir-drone|rgb-drone] [--split val|train] [--per-class N] [--videos LIST] [--detector SPEC | --dets DIR]
 
 Without --detector, detections are simulated from the labels; with it (e.g. `uavdet_ir`, the
 project's own model), `uavtrack detect` runs once and every variant replays its detections.
@@ -52,6 +52,8 @@ VARIANTS = [
     ("paper + gate + evidence (thresh 6)", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.evidence_thresh=6.0"]),
     ("paper + gate + evidence + veto", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.class_veto_iou=0.5"]),
     ("(d) default", "mdtc", None, []),
+    # camera-motion compensation of the prediction (ECC between consecutive frames)
+    ("default + gmc ecc", "mdtc", None, ['mdtc.gmc_method="ecc"']),
     # theta_d above the detector's F1 point: boxes between 0.25 and it must pass the motion
     # association and NCC verification instead of being trusted
     ("theta_d 0.35 (else default)", "mdtc", None, ["mdtc.det_thresh=0.35"]),
@@ -71,6 +73,7 @@ def variant_args(config, sets):
     return args
 
 
+DATASETS = ["ir-drone", "rgb-drone"]
 KEYS = ["acc", "sa", "iou", "sr", "precision", "recall", "f1"]
 
 
@@ -93,6 +96,7 @@ def main():
     ap.add_argument("--seed", default="0")
     ap.add_argument("--out", default=None)
     ap.add_argument("--threads", type=int, default=1, help="ONNX Runtime threads of the detector run")
+    ap.add_argument("--data", default="ir-drone", choices=DATASETS, help="dataset under shared/data")
     ap.add_argument("--split", default="val", choices=["val", "train"])
     ap.add_argument("--per-class", type=int, default=0, help="first N videos per class (0 = all)")
     ap.add_argument("--videos", type=Path, help="file with the video names to use, one per line")
@@ -101,12 +105,13 @@ def main():
     ap.add_argument("--variants", default="", help="comma-separated labels (or their first word) to run")
     ap.add_argument("--json", type=Path, help="also write every score here")
     a = ap.parse_args()
-    val = Path(a.shared) / "data" / "ir-drone" / a.split
+    val = Path(a.shared) / "data" / a.data / a.split
     if a.detector and a.dets:
         ap.error("--detector and --dets exclude each other")
     source = (f"detector-{Path(a.detector).stem}" if a.detector
               else f"dets-{a.dets.name}" if a.dets else f"seed{a.seed}")
-    out = Path(a.out or ROOT / "out" / f"bench-antiuav-{a.split}-{source}")
+    prefix = "" if a.data == "ir-drone" else f"{a.data}-"
+    out = Path(a.out or ROOT / "out" / f"bench-antiuav-{prefix}{a.split}-{source}")
     run(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
     dets = a.dets or out / "dets"
     videos = sorted(p.stem for p in val.glob("*.mp4"))

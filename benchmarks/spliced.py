@@ -2,8 +2,8 @@
 """Spliced drone <-> distractor sequences: how fast a single-target tracker says "absent" when the
 drone is gone, and how fast it finds the drone again.
 
-From one split of ../shared/data/ir-drone, each DRONE video is paired with a BIRD / AIRPLANE /
-HELICOPTER video (in name order, round robin) and two sequences are cut (lossless FFV1, grey):
+From one split of ../shared/data/ir-drone (or --data rgb-drone), each DRONE video is paired with a BIRD / AIRPLANE /
+HELICOPTER video (in name order, round robin) and two sequences are cut (lossless FFV1, grey; colour for RGB data):
 - `D2O_<drone>_<other>`: the second half of the drone video, then the first half of the other;
 - `O2D_<other>_<drone>`: the second half of the other video, then the first half of the drone's.
 Labels (`exist`, `gt_rect`, `objects`) are spliced the same way, so `uavtrack eval antiuav` and
@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release" / "uavtrack"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from antiuav_val import VARIANTS, run, variant_args  # noqa: E402
+from antiuav_val import DATASETS, VARIANTS, run, variant_args  # noqa: E402
 
 
 def half(lab, first):
@@ -37,7 +37,7 @@ def half(lab, first):
     return (0, n // 2) if first else (n // 2, n)
 
 
-def splice(src, a, b, out):
+def splice(src, a, b, out, pix_fmt):
     """Second half of `a` then first half of `b` as out/NAME.mkv + NAME.json; returns the cut."""
     la = json.loads((src / f"{a}.json").read_text())
     lb = json.loads((src / f"{b}.json").read_text())
@@ -50,7 +50,7 @@ def splice(src, a, b, out):
                  f"[1:v]trim=start_frame={b0}:end_frame={b1},setpts=PTS-STARTPTS[b];"
                  "[a][b]concat=n=2:v=1[v]")
         run(["ffmpeg", "-v", "error", "-y", "-i", src / f"{a}.mp4", "-i", src / f"{b}.mp4",
-             "-filter_complex", graph, "-map", "[v]", "-c:v", "ffv1", "-pix_fmt", "gray", video])
+             "-filter_complex", graph, "-map", "[v]", "-c:v", "ffv1", "-pix_fmt", pix_fmt, video])
     lab = {"width": la["width"], "height": la["height"], "fps": la["fps"], "frames": (a1 - a0) + (b1 - b0)}
     for key in ("exist", "gt_rect", "objects"):
         lab[key] = la[key][a0:a1] + lb[key][b0:b1]
@@ -99,6 +99,7 @@ def score(pred_dir, seqs, data):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--shared", default=os.environ.get("UAVTRACK_SHARED", str(ROOT.parent / "shared")))
+    ap.add_argument("--data", default="ir-drone", choices=DATASETS, help="dataset under shared/data")
     ap.add_argument("--split", default="val", choices=["val", "train"])
     ap.add_argument("--detector", required=True)
     ap.add_argument("--per-class", type=int, default=0, help="first N drone videos (0 = all)")
@@ -107,8 +108,11 @@ def main():
     ap.add_argument("--threads", type=int, default=1, help="ONNX Runtime threads of the detector run")
     ap.add_argument("--json", type=Path, help="also write the results here")
     a = ap.parse_args()
-    src = Path(a.shared) / "data" / "ir-drone" / a.split
-    out = Path(a.out or ROOT / "out" / f"bench-spliced-{a.split}-{Path(a.detector).stem}")
+    src = Path(a.shared) / "data" / a.data / a.split
+    prefix = "" if a.data == "ir-drone" else f"{a.data}-"
+    out = Path(a.out or ROOT / "out" / f"bench-spliced-{prefix}{a.split}-{Path(a.detector).stem}")
+    # The sources are 4:2:0; keeping it keeps the splice lossless against the decoded source.
+    pix_fmt = "gray" if a.data == "ir-drone" else "yuv420p"
     data = out / "data"
     data.mkdir(parents=True, exist_ok=True)
     run(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
@@ -120,8 +124,8 @@ def main():
     seqs = []
     for i, d in enumerate(drones):
         o = others[i % len(others)]
-        seqs.append(splice(src, d, o, data))
-        seqs.append(splice(src, o, d, data))
+        seqs.append(splice(src, d, o, data, pix_fmt))
+        seqs.append(splice(src, o, d, data, pix_fmt))
     dets = out / "dets"
     if not (dets / "summary.json").exists():
         run([BIN, "detect", "--input", *[data / f"{n}.mkv" for n, _ in seqs], "--detector", a.detector,
@@ -136,7 +140,7 @@ def main():
                "--detector", f"replay:{dets}", "--out", pred, *variant_args(config, sets)]
         run(cmd)
         results[label] = score(pred, seqs, data)
-    print(f"\n### spliced {a.split} ({len(seqs)} sequences, detector {a.detector})\n")
+    print(f"\n### spliced {a.data} {a.split} ({len(seqs)} sequences, detector {a.detector})\n")
     print("| variant | to absent: mean | median | max | false-box share after switch "
           "| drone reported after: mean | median | max |")
     print("|---|---|---|---|---|---|---|---|")

@@ -3,6 +3,7 @@
 pub mod demo;
 pub mod detect;
 pub mod eval;
+pub mod gmc;
 #[cfg(feature = "server")]
 pub mod replay;
 #[cfg(feature = "server")]
@@ -37,6 +38,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Make replay detections from labels with a detector's typical errors.
     SimulateDetections(simulate::SimulateArgs),
+    /// Estimate the camera motion between two images (the pipeline's `gmc_method`).
+    Gmc(gmc::GmcArgs),
     /// Run the whole pipeline on a generated clip and score it.
     Demo(demo::DemoArgs),
     /// Run the HTTP/WebSocket service (ingest, live events, metrics, web page).
@@ -71,6 +74,7 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Detect(args) => detect::run(&args),
         Command::Eval(args) => eval::run(args),
         Command::SimulateDetections(args) => simulate::run(&args),
+        Command::Gmc(args) => gmc::run(&args),
         Command::Demo(args) => demo::run(&args),
         #[cfg(feature = "server")]
         Command::Serve(args) => serve::run(&args),

@@ -2,7 +2,9 @@
 //! StrongSORT's ECC, a global translation for thermal pan/tilt units). The pipeline runs the
 //! stream's estimator once per frame and hands its result to the tracker in
 //! [`crate::track::FrameContext::camera_motion`]; trackers never call it themselves. Only
-//! `none` exists so far; the estimators come with their own issue.
+//! `none` and `ecc` exist so far.
+
+pub mod ecc;
 
 use serde::{Deserialize, Serialize};
 
@@ -24,14 +26,22 @@ pub trait MotionCompensator: Send {
 
     /// Whether the estimator reads pixels.
     fn needs_pixels(&self) -> bool;
+
+    /// Why the latest estimate was `None`, when the estimator rejected one (too little texture,
+    /// no convergence, a cut); `None` after an accepted estimate.
+    fn last_rejection(&self) -> Option<&'static str> {
+        None
+    }
 }
 
 /// `gmc_method` in the config.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum GmcMethod {
     /// No compensation (a static camera, or compensation done upstream).
     None,
+    /// ECC, Euclidean, on frames downscaled 10x (StrongSORT's choice), [`ecc::Ecc`].
+    Ecc,
 }
 
 /// The identity: a static camera.
@@ -54,5 +64,6 @@ impl MotionCompensator for NoMotion {
 pub fn build(method: GmcMethod) -> Box<dyn MotionCompensator> {
     match method {
         GmcMethod::None => Box::new(NoMotion),
+        GmcMethod::Ecc => Box::new(ecc::Ecc::new(ecc::EccParams::default())),
     }
 }

@@ -125,6 +125,22 @@ impl XysrFilter {
     pub fn state(&self) -> &KalmanFilter<7, 4> {
         &self.kf
     }
+
+    /// Applies a 2x3 affine camera-motion warp `[R | t]`: the centre moves by `R c + t` and its
+    /// velocity by `R`; the area and its rate scale by `|det R|`; the aspect ratio is kept.
+    pub fn warp(&mut self, m: &[[f64; 3]; 2]) {
+        let r = nalgebra::Matrix2::new(m[0][0], m[0][1], m[1][0], m[1][1]);
+        let area = r.determinant().abs();
+        let mut j = SMatrix::<f64, 7, 7>::identity();
+        j.fixed_view_mut::<2, 2>(0, 0).copy_from(&r);
+        j.fixed_view_mut::<2, 2>(4, 4).copy_from(&r);
+        j[(2, 2)] = area;
+        j[(6, 6)] = area;
+        self.kf.x = j * self.kf.x;
+        self.kf.x[0] += m[0][2];
+        self.kf.x[1] += m[1][2];
+        self.kf.p = j * self.kf.p * j.transpose();
+    }
 }
 
 /// How a [`BoxFilter`] parameterises a box (state = these four plus their velocities).
@@ -428,6 +444,24 @@ mod tests {
         kf.mean[4] = 1.0;
         kf.freeze_size_velocity();
         assert_eq!(&kf.mean.as_slice()[4..], &[1.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn xysr_warp_moves_the_centre_and_scales_the_area() {
+        let mut f = XysrFilter::new(&BBox::from_xywh(10.0, 20.0, 8.0, 4.0));
+        let before = f.bbox().unwrap();
+        // A pan by (5, -3): the same box, moved.
+        f.warp(&[[1.0, 0.0, 5.0], [0.0, 1.0, -3.0]]);
+        let b = f.bbox().unwrap();
+        assert!((b.x - (before.x + 5.0)).abs() < 1e-9 && (b.y - (before.y - 3.0)).abs() < 1e-9);
+        assert!((b.w - before.w).abs() < 1e-9 && (b.h - before.h).abs() < 1e-9);
+        // A zoom by 2 about the origin: centre and sides double, the aspect ratio stays.
+        f.warp(&[[2.0, 0.0, 0.0], [0.0, 2.0, 0.0]]);
+        let z = f.bbox().unwrap();
+        assert!((z.w - 2.0 * b.w).abs() < 1e-9 && (z.h - 2.0 * b.h).abs() < 1e-9);
+        let (cx, cy) = (z.x + z.w / 2.0, z.y + z.h / 2.0);
+        assert!((cx - 2.0 * (b.x + b.w / 2.0)).abs() < 1e-9);
+        assert!((cy - 2.0 * (b.y + b.h / 2.0)).abs() < 1e-9);
     }
 
     #[test]

@@ -183,7 +183,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         single_target: true,
         needs_pixels: true,
         build: |c, names, _| Ok(Box::new(mdtc::Mdtc::new(c.mdtc.clone(), names)?)),
-        motion: no_motion,
+        motion: |c| c.mdtc.gmc_method,
     },
     TrackerEntry {
         name: "best_detection",

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::motion::GmcMethod;
+
 /// What a medium-IoU candidate is compared with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -52,6 +54,8 @@ pub struct MdtcConfig {
     /// the current box counts); also the memory of the ownership support (`switch_frames`).
     pub evidence_decay: f64,
     pub evidence_thresh: f64,
+    /// Camera-motion compensation of the track's prediction (the pipeline estimates it).
+    pub gmc_method: GmcMethod,
 }
 
 impl MdtcConfig {

@@ -20,6 +20,7 @@ use self::evidence::{ClassEvidence, frame_evidence, rival_score};
 use super::kalman::XysrFilter;
 use super::{FrameContext, TargetResult, TargetState, Tracker, TrackerError, TrackerOutput};
 use crate::core::{BBox, ClassId, Detection, Frame};
+use crate::motion::Affine;
 use crate::verify::ncc::{self, Patch};
 
 /// The motion track behind the target: the filter, the appearance kept from its last
@@ -372,10 +373,15 @@ impl Mdtc {
         }
     }
 
-    /// Advances the filter one frame (per `predict_without_candidates`) and suspends a track
-    /// that has gone `max_predict_frames` without a measurement.
-    fn predict(&mut self, have_candidates: bool) -> Option<BBox> {
+    /// Advances the filter one frame (per `predict_without_candidates`), moves it with the
+    /// camera (`camera_motion`, previous frame to this one), and suspends a track that has gone
+    /// `max_predict_frames` without a measurement.
+    fn predict(&mut self, have_candidates: bool, camera_motion: Option<&Affine>) -> Option<BBox> {
         let track = self.track.as_mut()?;
+        // The camera moved whether or not the filter advances.
+        if let Some(m) = camera_motion {
+            track.filter.warp(m);
+        }
         if !have_candidates && !self.config.predict_without_candidates {
             return track.filter.bbox();
         }
@@ -460,7 +466,7 @@ fn result(state: TargetState, bbox: BBox, det: &Detection, ncc: Option<f64>) -> 
 impl Tracker for Mdtc {
     fn update(&mut self, ctx: &FrameContext<'_>, detections: &[Detection]) -> TrackerOutput {
         let candidates = self.candidates(detections);
-        let predicted = self.predict(!candidates.is_empty());
+        let predicted = self.predict(!candidates.is_empty(), ctx.camera_motion.as_ref());
         let owned = self.config.motion_gate > 0.0 && self.track.is_some();
         let out = match predicted {
             Some(pred) if owned => self.step_owned(&candidates, detections, pred, ctx.frame),

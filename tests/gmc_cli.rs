@@ -1,0 +1,57 @@
+//! `uavtrack gmc` on two generated images: a shift it must recover, and a flat pair it must
+//! refuse with a reason instead of guessing.
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+/// A textured scene (sum of smooth bumps) seen by a camera moved by (dx, dy).
+fn write_scene(path: &Path, dx: f64, dy: f64) {
+    let (w, h) = (320u32, 256u32);
+    let img = image::GrayImage::from_fn(w, h, |x, y| {
+        let (sx, sy) = (x as f64 - dx, y as f64 - dy);
+        let v = (sx / 17.0).sin() * (sy / 23.0).cos() * 50.0
+            + ((sx + sy) / 31.0).sin() * 40.0
+            + ((sx - 2.0 * sy) / 13.0).cos() * 20.0;
+        image::Luma([(128.0 + v).clamp(0.0, 255.0) as u8])
+    });
+    img.save(path).unwrap();
+}
+
+fn gmc(prev: &Path, curr: &Path) -> Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
+        .args(["gmc", "--method", "ecc", "--json"])
+        .arg(prev)
+        .arg(curr)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn gmc_recovers_a_pan_and_refuses_a_flat_pair() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    write_scene(&a, 0.0, 0.0);
+    write_scene(&b, 7.0, -5.0);
+    let r = gmc(&a, &b);
+    let t = (
+        r["warp"][0][2].as_f64().unwrap(),
+        r["warp"][1][2].as_f64().unwrap(),
+    );
+    assert!((t.0 - 7.0).abs() < 0.5 && (t.1 + 5.0).abs() < 0.5, "{r}");
+    assert!(r["rejected"].is_null() && r["ms"].as_f64().unwrap() >= 0.0);
+    let flat = dir.path().join("flat.png");
+    image::GrayImage::from_pixel(320, 256, image::Luma([40]))
+        .save(&flat)
+        .unwrap();
+    let r = gmc(&flat, &flat);
+    assert!(r["warp"].is_null(), "{r}");
+    assert_eq!(r["rejected"], "textureless");
+}
