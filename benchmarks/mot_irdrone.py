@@ -26,6 +26,7 @@ AT_025 = {
     **{t: [f"{t}.track_high_thresh=0.25", f"{t}.new_track_thresh=0.3"]
        for t in ["bytetrack", "botsort", "oada"]},
 }
+GMC_ECC = 'botsort.gmc_method="ecc"'
 METRICS = ["MOTA", "IDF1", "HOTA", "IDSW", "FP", "FN"]
 
 
@@ -71,6 +72,8 @@ def main():
     print("| tracker | settings | " + " | ".join(METRICS) + " | tracker us/frame |")
     print("|---" * (len(METRICS) + 3) + "|")
     runs = [(t, []) for t in TRACKERS] + [(t, AT_025[t]) for t in TRACKERS]
+    # BoT-SORT with camera-motion compensation (ECC), at both operating points.
+    runs += [("botsort", [GMC_ECC]), ("botsort", AT_025["botsort"] + [GMC_ECC])]
     for i, (t, sets) in enumerate(runs):
         pred = out / f"{t}-{i}"
         cmd = [BIN, "track", "--input", *videos, "--tracker", t, "--detector", f"replay:{dets}",
