@@ -466,3 +466,28 @@ fn unknown_target_class_is_a_config_error() {
         "{err}"
     );
 }
+
+#[test]
+fn the_prediction_follows_the_camera_when_the_pipeline_reports_its_motion() {
+    // After the warm-up (target at x = 24, +2 px/frame) the camera pans so the target appears
+    // 20 px further right. A low-score candidate there overlaps the motion prediction only if
+    // the prediction was moved with the camera.
+    let pan: Affine = [[1.0, 0.0, 20.0], [0.0, 1.0, 0.0]];
+    let moved = det(26.0 + 20.0, 20.0, 0.2, 0);
+    for (motion, want) in [
+        (None, TargetState::Absent),
+        (Some(pan), TargetState::Associated),
+    ] {
+        let mut t = mdtc(&[]);
+        warm_up(&mut t);
+        let f = frame(3, Some(moved.bbox), None);
+        let ctx = FrameContext {
+            camera_motion: motion,
+            ..FrameContext::from_frame(&f)
+        };
+        let TrackerOutput::Single(r) = t.update(&ctx, &[moved]) else {
+            panic!("single-target output")
+        };
+        assert_eq!(r.state, want, "camera motion {motion:?}");
+    }
+}
