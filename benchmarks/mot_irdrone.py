@@ -27,6 +27,7 @@ AT_025 = {
        for t in ["bytetrack", "botsort", "oada"]},
 }
 GMC_ECC = 'botsort.gmc_method="ecc"'
+REID = "botsort.with_reid=true"
 METRICS = ["MOTA", "IDF1", "HOTA", "IDSW", "FP", "FN"]
 
 
@@ -72,8 +73,10 @@ def main():
     print("| tracker | settings | " + " | ".join(METRICS) + " | tracker us/frame |")
     print("|---" * (len(METRICS) + 3) + "|")
     runs = [(t, []) for t in TRACKERS] + [(t, AT_025[t]) for t in TRACKERS]
-    # BoT-SORT with camera-motion compensation (ECC), at both operating points.
-    runs += [("botsort", [GMC_ECC]), ("botsort", AT_025["botsort"] + [GMC_ECC])]
+    # BoT-SORT with camera-motion compensation (ECC) and with appearance (the grey-patch
+    # embedder), at both operating points.
+    for extra in ([GMC_ECC], [REID], [GMC_ECC, REID]):
+        runs += [("botsort", extra), ("botsort", AT_025["botsort"] + extra)]
     for i, (t, sets) in enumerate(runs):
         pred = out / f"{t}-{i}"
         cmd = [BIN, "track", "--input", *videos, "--tracker", t, "--detector", f"replay:{dets}",

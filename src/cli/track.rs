@@ -188,6 +188,9 @@ fn track_sequence(
     let stage = DetectStage::from_config(detector, config).with_stills(frames.info().stills);
     let motion = track::motion_for(tracker_name, &config.trackers())?;
     let mut pipeline = Pipeline::new(stage, motion, tracker);
+    if let Some(embedder) = track::embedder_for(tracker_name, &config.trackers())? {
+        pipeline = pipeline.with_embedder(embedder);
+    }
     let bar = progress_bar(frames.info().frames, &seq.name);
     let mut collected = Collected::None;
     let mut n = 0u64;

@@ -2,12 +2,13 @@
 //! reference `NirAharon/BoT-SORT` `tracker/bot_sort.py`: BYTE association (see [`super::byte`])
 //! with the xywh Kalman filter and camera motion compensation applied to the predicted tracks.
 //!
-//! Appearance: the reference gates ReID distances by `proximity_thresh` (IoU distance) and
-//! `appearance_thresh` (cosine distance) when an embedder is configured (`with_reid`). No
-//! embedder exists here yet, so association is IoU-only, as the reference without ReID; the two
-//! keys come with the embedder (an unused key would be a setting that silently does nothing).
+//! Appearance (`with_reid`): the pipeline embeds every detection (the grey-patch embedder so
+//! far, [`crate::appearance::GreyPatch`]), tracks keep an EMA of their matches' vectors, and
+//! the high-score and unconfirmed associations fuse the cosine distance with IoU as the
+//! reference does, gated by `proximity_thresh` (IoU distance) and `appearance_thresh`
+//! ([`super::byte::AppearanceGate`]). Off by default, as in the reference.
 
-use super::byte::{ByteTracker, ByteVariant, byte_config};
+use super::byte::{AppearanceGate, ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
 use super::kalman::BoxModel;
 use crate::motion::GmcMethod;
@@ -17,12 +18,19 @@ byte_config! {
     pub struct BotSortConfig {
         pub gmc_method: GmcMethod,
         pub output_unconfirmed: bool,
+        pub with_reid: bool,
+        pub proximity_thresh: f64,
+        pub appearance_thresh: f64,
     }
     variant(|c| ByteVariant {
         similarity: Similarity::Iou,
         model: BoxModel::Xywh,
         nsa: false,
         output_unconfirmed: c.output_unconfirmed,
+        appearance: c.with_reid.then_some(AppearanceGate {
+            proximity_thresh: c.proximity_thresh,
+            appearance_thresh: c.appearance_thresh,
+        }),
     })
 }
 
@@ -36,9 +44,10 @@ pub fn new(config: &BotSortConfig, frame_rate: Option<f64>) -> ByteTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::appearance::Embedding;
     use crate::config::Config;
-    use crate::track::TrackState;
     use crate::track::sort::tests::{CTX, crossing, det, id_near};
+    use crate::track::{FrameContext, TrackState};
 
     fn tracker(sets: &[&str]) -> ByteTracker {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -88,5 +97,50 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("gmc_method") && err.contains("none"), "{err}");
+    }
+
+    /// Two overlapping objects whose detections come out swapped by 1.5 px: IoU alone hands
+    /// each track the other's detection, appearance gives each its own.
+    fn swap_by(with_reid: bool) -> (f64, f64) {
+        let mut t = tracker(&[&format!("botsort.with_reid={with_reid}")]);
+        let (a, b): (Embedding, Embedding) = (vec![1.0, 0.0], vec![0.0, 1.0]);
+        let steady = [a.clone(), b.clone()];
+        for _ in 0..3 {
+            let ctx = FrameContext {
+                embeddings: Some(&steady),
+                ..CTX
+            };
+            t.step(&ctx, &[det(0.0, 0.0, 0.9), det(2.0, 0.0, 0.9)]);
+        }
+        // The detection at 0.5 looks like b, the one at 1.5 like a.
+        let swapped = [b, a];
+        let ctx = FrameContext {
+            embeddings: Some(&swapped),
+            ..CTX
+        };
+        let out = t.step(&ctx, &[det(0.5, 0.0, 0.9), det(1.5, 0.0, 0.9)]);
+        let x = |id| out.tracks.iter().find(|t| t.id == id).unwrap().bbox.x;
+        (x(1), x(2))
+    }
+
+    #[test]
+    fn appearance_keeps_ids_where_iou_alone_would_swap_them() {
+        let (a, b) = swap_by(false);
+        assert!(a < b, "IoU: track 1 takes the nearer box ({a} vs {b})");
+        let (a, b) = swap_by(true);
+        assert!(
+            a > b,
+            "appearance: track 1 takes its look-alike ({a} vs {b})"
+        );
+        let err = Config::load(
+            None,
+            &[
+                "botsort.with_reid=true".into(),
+                "botsort.appearance_thresh=2.0".into(),
+            ],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("appearance_thresh"), "{err}");
     }
 }

@@ -26,6 +26,7 @@ use super::lifecycle::{
     EndReason, EndedTrack, IdAllocator, MultiOutput, TrackMeta, TrackState, usable,
 };
 use super::{FrameContext, Tracker, TrackerOutput, unit};
+use crate::appearance::{Embedding, cosine, l2_normalise};
 use crate::core::{BBox, Detection};
 
 /// Everything that distinguishes ByteTrack, BoT-SORT and OADA within BYTE association.
@@ -48,7 +49,22 @@ pub struct ByteParams {
     pub nsa: bool,
     /// Report unconfirmed tracks too (BoT-SORT's reference returns all tracked tracks).
     pub output_unconfirmed: bool,
+    /// Appearance in the high-score and unconfirmed associations (BoT-SORT's `with_reid`).
+    pub appearance: Option<AppearanceGate>,
 }
+
+/// BoT-SORT's fusion of appearance with IoU: the cosine distance (halved, as the reference's
+/// `embedding_distance / 2`) counts only below `appearance_thresh` and where the IoU distance
+/// is within `proximity_thresh`; the cost is the smaller of the two distances.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AppearanceGate {
+    pub proximity_thresh: f64,
+    pub appearance_thresh: f64,
+}
+
+/// Weight of a track's feature so far when a matched detection's is folded in (BoT-SORT's
+/// `alpha`).
+const FEATURE_EMA: f32 = 0.9;
 
 /// What a BYTE tracker sets beyond the keys all three share.
 #[derive(Debug, Clone, Copy)]
@@ -57,6 +73,7 @@ pub struct ByteVariant {
     pub model: BoxModel,
     pub nsa: bool,
     pub output_unconfirmed: bool,
+    pub appearance: Option<AppearanceGate>,
 }
 
 /// Declares a BYTE tracker's config section: the ten keys ByteTrack, BoT-SORT and OADA share
@@ -111,6 +128,7 @@ macro_rules! byte_config {
                     model: v.model,
                     nsa: v.nsa,
                     output_unconfirmed: v.output_unconfirmed,
+                    appearance: v.appearance,
                 }
             }
 
@@ -150,6 +168,10 @@ pub fn validate(p: &ByteParams, frame_rate: f64) -> Result<(), (&'static str, St
     if !(frame_rate.is_finite() && frame_rate > 0.0) {
         return Err(("frame_rate", format!("{frame_rate} is not a positive rate")));
     }
+    if let Some(g) = &p.appearance {
+        unit("proximity_thresh", g.proximity_thresh)?;
+        unit("appearance_thresh", g.appearance_thresh)?;
+    }
     Ok(())
 }
 
@@ -172,6 +194,8 @@ struct STrack {
     phase: Phase,
     /// `is_activated`: confirmed by a second match (or started on frame 1).
     activated: bool,
+    /// Smoothed, unit-length appearance (`smooth_feat`), with appearance on.
+    feature: Option<Embedding>,
 }
 
 impl STrack {
@@ -189,6 +213,22 @@ impl STrack {
         self.meta.hit(det);
         self.phase = Phase::Tracked;
         self.activated = true;
+    }
+
+    /// `update_features`: folds a matched detection's appearance into the track's.
+    fn update_feature(&mut self, embedding: Option<&Embedding>) {
+        let Some(e) = embedding else { return };
+        let mut f = match self.feature.take() {
+            Some(mut f) if f.len() == e.len() => {
+                f.iter_mut()
+                    .zip(e)
+                    .for_each(|(a, &b)| *a = FEATURE_EMA * *a + (1.0 - FEATURE_EMA) * b);
+                f
+            }
+            _ => e.clone(),
+        };
+        l2_normalise(&mut f);
+        self.feature = Some(f);
     }
 
     fn lifecycle_state(&self) -> TrackState {
@@ -292,27 +332,61 @@ impl ByteTracker {
         self.len() == 0
     }
 
-    /// Association cost of tracks `all[i]` for `i` in `rows` against `dets`.
-    fn cost(&self, all: &[STrack], rows: &[usize], dets: &[&Detection], fuse: bool) -> Matrix {
+    /// Association cost of tracks `all[i]` for `i` in `rows` against `dets`; with `embeddings`
+    /// (the detections' appearance) and the appearance gate on, fused with appearance.
+    fn cost(
+        &self,
+        all: &[STrack],
+        rows: &[usize],
+        dets: &[&Detection],
+        fuse: bool,
+        embeddings: Option<&[Option<&Embedding>]>,
+    ) -> Matrix {
         let tb: Vec<BBox> = rows.iter().map(|&i| all[i].bbox()).collect();
         let db: Vec<BBox> = dets.iter().map(|d| d.bbox).collect();
-        let dist = cost::distance(self.params.similarity, &tb, &db);
-        if fuse && self.params.fuse_score {
+        let overlap = cost::distance(self.params.similarity, &tb, &db);
+        let mut dist = if fuse && self.params.fuse_score {
             let scores: Vec<f32> = dets.iter().map(|d| d.score).collect();
-            cost::fuse_score(dist, &scores)
+            cost::fuse_score(overlap.clone(), &scores)
         } else {
-            dist
+            overlap.clone()
+        };
+        let (Some(gate), Some(embeddings)) = (self.params.appearance, embeddings) else {
+            return dist;
+        };
+        for (r, &i) in rows.iter().enumerate() {
+            for (c, e) in embeddings.iter().enumerate() {
+                let appearance = match (&all[i].feature, e) {
+                    (Some(f), Some(e)) => (f64::from(1.0 - cosine(f, e)) / 2.0).max(0.0),
+                    _ => 1.0,
+                };
+                let gated = if appearance > gate.appearance_thresh
+                    || overlap.get(r, c) > gate.proximity_thresh
+                {
+                    1.0
+                } else {
+                    appearance
+                };
+                let k = r * dist.cols + c;
+                dist.data[k] = dist.data[k].min(gated);
+            }
         }
+        dist
     }
 
     /// One frame of BYTE association; see the module documentation for the steps.
     pub fn step(&mut self, ctx: &FrameContext<'_>, detections: &[Detection]) -> MultiOutput {
         self.frame_id += 1;
         let p = self.params.clone();
-        let high: Vec<&Detection> = detections
+        // The high detections and, with appearance on, their embeddings (the pipeline's, one per
+        // detection in `detections`' order).
+        let (high, high_emb): (Vec<&Detection>, Vec<Option<&Embedding>>) = detections
             .iter()
-            .filter(|d| d.score > p.track_high_thresh)
-            .collect();
+            .enumerate()
+            .filter(|(_, d)| d.score > p.track_high_thresh)
+            .map(|(i, d)| (d, ctx.embeddings.and_then(|e| e.get(i))))
+            .unzip();
+        let high_emb = p.appearance.is_some().then_some(high_emb);
         let low: Vec<&Detection> = detections
             .iter()
             .filter(|d| d.score > p.track_low_thresh && d.score < p.track_high_thresh)
@@ -349,7 +423,8 @@ impl ByteTracker {
         }
 
         // First association: pool x high detections.
-        let dists = self.cost(&all, &pool, &high, true);
+        let dists = self.cost(&all, &pool, &high, true, high_emb.as_deref());
+        let emb_of = |id: usize| high_emb.as_ref().and_then(|e| e[id]);
         let (matches, u_track, u_detection) = linear_assignment(&dists, p.match_thresh);
         let mut refind: Vec<usize> = Vec::new();
         for &(it, id) in &matches {
@@ -358,6 +433,7 @@ impl ByteTracker {
                 refind.push(i);
             }
             all[i].update(high[id], p.nsa);
+            all[i].update_feature(emb_of(id));
         }
 
         // Second association: remaining tracked (not lost) tracks x low detections.
@@ -366,7 +442,7 @@ impl ByteTracker {
             .map(|&it| pool[it])
             .filter(|&i| all[i].phase == Phase::Tracked)
             .collect();
-        let dists = self.cost(&all, &r_tracked, &low, false);
+        let dists = self.cost(&all, &r_tracked, &low, false, None);
         let (matches2, u_track2, _) = linear_assignment(&dists, p.second_match_thresh);
         for &(it, id) in &matches2 {
             all[r_tracked[it]].update(low[id], p.nsa);
@@ -378,11 +454,15 @@ impl ByteTracker {
 
         // Unconfirmed tracks x the high detections left over; unmatched ones are removed.
         let left: Vec<&Detection> = u_detection.iter().map(|&i| high[i]).collect();
-        let dists = self.cost(&all, &unconfirmed, &left, true);
+        let left_emb: Option<Vec<Option<&Embedding>>> = high_emb
+            .as_ref()
+            .map(|e| u_detection.iter().map(|&i| e[i]).collect());
+        let dists = self.cost(&all, &unconfirmed, &left, true, left_emb.as_deref());
         let (matches3, u_unconfirmed, u_left) =
             linear_assignment(&dists, p.unconfirmed_match_thresh);
         for &(it, id) in &matches3 {
             all[unconfirmed[it]].update(left[id], p.nsa);
+            all[unconfirmed[it]].update_feature(emb_of(u_detection[id]));
         }
         for &it in &u_unconfirmed {
             let i = unconfirmed[it];
@@ -397,12 +477,15 @@ impl ByteTracker {
             if det.score < p.new_track_thresh {
                 continue;
             }
-            all.push(STrack {
+            let mut track = STrack {
                 meta: TrackMeta::new(self.ids.next_id(), det),
                 kf: BoxFilter::new(p.model, &det.bbox),
                 phase: Phase::Tracked,
                 activated: self.frame_id == 1,
-            });
+                feature: None,
+            };
+            track.update_feature(emb_of(u_detection[id]));
+            all.push(track);
             removed.push(false);
         }
 

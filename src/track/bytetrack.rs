@@ -14,6 +14,7 @@ byte_config! {
         model: BoxModel::Xyah,
         nsa: false,
         output_unconfirmed: false,
+        appearance: None,
     })
 }
 

@@ -169,10 +169,16 @@ pub struct TrackerEntry {
     build: BuildFn,
     /// The camera-motion compensation the pipeline runs for it (its config's `gmc_method`).
     motion: fn(&TrackerConfigs<'_>) -> GmcMethod,
+    /// Whether the pipeline embeds the detections for it (its config's `with_reid`).
+    appearance: fn(&TrackerConfigs<'_>) -> bool,
 }
 
 fn no_motion(_: &TrackerConfigs<'_>) -> GmcMethod {
     GmcMethod::None
+}
+
+fn no_appearance(_: &TrackerConfigs<'_>) -> bool {
+    false
 }
 
 /// Every tracker, by name: the one table behind `--tracker`, the server's `tracker` key, their
@@ -184,6 +190,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: true,
         build: |c, names, _| Ok(Box::new(mdtc::Mdtc::new(c.mdtc.clone(), names)?)),
         motion: |c| c.mdtc.gmc_method,
+        appearance: no_appearance,
     },
     TrackerEntry {
         name: "best_detection",
@@ -191,6 +198,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, names, _| Ok(Box::new(best_detection::BestDetection::new(c.mdtc, names)?)),
         motion: no_motion,
+        appearance: no_appearance,
     },
     TrackerEntry {
         name: "sort",
@@ -198,6 +206,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, _, _| Ok(Box::new(sort::Sort::new(c.sort.clone()))),
         motion: no_motion,
+        appearance: no_appearance,
     },
     TrackerEntry {
         name: "bytetrack",
@@ -205,6 +214,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, _, s| Ok(Box::new(bytetrack::new(c.bytetrack, s.frame_rate))),
         motion: no_motion,
+        appearance: no_appearance,
     },
     TrackerEntry {
         name: "ocsort",
@@ -212,6 +222,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, _, _| Ok(Box::new(ocsort::OcSort::new(c.ocsort.clone()))),
         motion: no_motion,
+        appearance: no_appearance,
     },
     TrackerEntry {
         name: "botsort",
@@ -219,6 +230,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, _, s| Ok(Box::new(botsort::new(c.botsort, s.frame_rate))),
         motion: |c| c.botsort.gmc_method,
+        appearance: |c| c.botsort.with_reid,
     },
     TrackerEntry {
         name: "oada",
@@ -226,6 +238,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, _, s| Ok(Box::new(oada::new(c.oada, s.frame_rate))),
         motion: no_motion,
+        appearance: no_appearance,
     },
 ];
 
@@ -273,6 +286,7 @@ pub mod test_trackers {
         needs_pixels: false,
         build: |_, _, _| Ok(Box::new(PanicsOn2And4)),
         motion: no_motion,
+        appearance: no_appearance,
     }];
 }
 
@@ -282,6 +296,16 @@ pub fn motion_for(
     config: &TrackerConfigs<'_>,
 ) -> Result<Box<dyn MotionCompensator>, TrackerError> {
     Ok(crate::motion::build((entry(name)?.motion)(config)))
+}
+
+/// The embedder the pipeline runs for the tracker `name` (per its config), if it uses appearance.
+pub fn embedder_for(
+    name: &str,
+    config: &TrackerConfigs<'_>,
+) -> Result<Option<Box<dyn crate::appearance::Embedder>>, TrackerError> {
+    Ok((entry(name)?.appearance)(config).then(|| {
+        Box::new(crate::appearance::GreyPatch::default()) as Box<dyn crate::appearance::Embedder>
+    }))
 }
 
 /// Every tracker name, in registry order.

@@ -22,6 +22,7 @@ byte_config! {
         model: BoxModel::Xyah,
         nsa: c.nsa,
         output_unconfirmed: false,
+        appearance: None,
     })
 }
 

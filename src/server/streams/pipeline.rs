@@ -74,12 +74,15 @@ pub(super) fn build_pipeline(
             .detections_truncated
             .with_label_values(&[spec.id.as_str()]),
     };
-    Ok((
-        Pipeline::new(
-            DetectStage::from_config(Box::new(limited), &spec.config),
-            motion,
-            tracker,
-        ),
-        names,
-    ))
+    let embedder = track::embedder_for(&spec.tracker, &spec.config.trackers())
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
+    let mut pipeline = Pipeline::new(
+        DetectStage::from_config(Box::new(limited), &spec.config),
+        motion,
+        tracker,
+    );
+    if let Some(embedder) = embedder {
+        pipeline = pipeline.with_embedder(embedder);
+    }
+    Ok((pipeline, names))
 }
