@@ -67,6 +67,8 @@ def main():
     ap.add_argument("--box-bias", type=Path, required=True)
     ap.add_argument("--curve", type=Path, nargs="+", default=[], help="curve.py JSON of each schedule, in order")
     ap.add_argument("--conf", type=float, default=0.25)
+    ap.add_argument("--native-size", default="320x256",
+                    help="the size the model runs at when none is asked for (chosen on train)")
     ap.add_argument("--notes", default="")
     a = ap.parse_args()
 
@@ -90,7 +92,8 @@ def main():
     L.append(f"classes = [{', '.join(q(c) for c in CLASSES)}]")
     L.append('layout = "ultralytics"  # output0 [1, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores')
     L.append('output = "output0"')
-    L.append(f"gflops = {2 * macs(str(a.onnx), 320, 256) / 1e9:.4f}  # at native_size (training/model_flops.py)")
+    nw, nh = (int(v) for v in a.native_size.split("x"))
+    L.append(f"gflops = {2 * macs(str(a.onnx), nw, nh) / 1e9:.4f}  # at native_size (training/model_flops.py)")
     L.append('licence = "MIT OR Apache-2.0"  # the weights; training data CC0 1.0')
     L.append("provenance = " + q(
         "Trained from scratch by training/train.py (our own code, no third-party weights) on the train "
@@ -106,7 +109,7 @@ def main():
     L.append('resize = "letterbox"')
     L.append('anchor = "centre"')
     L.append("pad_value = 114")
-    L.append('native_size = "320x256"  # no padding at the native size')
+    L.append(f'native_size = "{a.native_size}"  # the size it runs at when none is asked for')
     L.append("dynamic = true")
     L.append(f"stride = {MAX_STRIDE}  # H and W must be multiples of 32")
     L.append(f"sizes = [{', '.join(q(s) for s in evals)}]  # measured below")
@@ -152,7 +155,7 @@ def main():
         L.append(f'[metrics."{s}"]')
         L += metric_lines(r)
     L.append("")
-    L.append('[metrics."320x256-stills"]  # every frame alone: the history filled with the frame itself')
+    L.append(f'[metrics."{a.native_size}-stills"]  # every frame alone: the history filled with the frame itself')
     L += metric_lines(stills)
     if a.curve:
         L.append("")
