@@ -122,8 +122,10 @@ impl Small {
             }
         }
         let like = |data| Small {
+            width: w,
+            height: h,
             data,
-            ..self.clone()
+            block: self.block,
         };
         (like(gx), like(gy))
     }

@@ -175,9 +175,16 @@ mod tests {
     use crate::motion::Affine;
     use crate::track::{TargetResult, TrackerOutput};
 
-    struct NoBoxes(Vec<String>);
+    /// The same boxes on every frame (none for `Vec::new()`), of class "drone".
+    struct FixedBoxes(Vec<String>, Vec<Detection>);
 
-    impl Detector for NoBoxes {
+    impl FixedBoxes {
+        fn new(boxes: Vec<Detection>) -> Self {
+            Self(vec!["drone".into()], boxes)
+        }
+    }
+
+    impl Detector for FixedBoxes {
         fn class_names(&self) -> &[String] {
             &self.0
         }
@@ -189,7 +196,10 @@ mod tests {
             _: FrameWindow<'_>,
             _: Option<InputSize>,
         ) -> Result<DetectorOutput, DetectError> {
-            Ok(DetectorOutput::default())
+            Ok(DetectorOutput {
+                detections: self.1.clone(),
+                ..DetectorOutput::default()
+            })
         }
     }
 
@@ -231,7 +241,7 @@ mod tests {
     fn the_tracker_gets_dt_and_camera_motion_and_gaps_reset_the_estimator() {
         let resets = Arc::new(Mutex::new(0));
         let seen = Arc::new(Mutex::new(Vec::new()));
-        let stage = DetectStage::new(Box::new(NoBoxes(vec!["drone".into()])), None, 1.0);
+        let stage = DetectStage::new(Box::new(FixedBoxes::new(Vec::new())), None, 1.0);
         let mut p = Pipeline::new(
             stage,
             Box::new(Panning(Arc::clone(&resets))),
@@ -257,29 +267,6 @@ mod tests {
         );
         assert!(seen.iter().all(|s| s.1));
         assert_eq!(*resets.lock().unwrap(), 2, "at the start and after the gap");
-    }
-
-    /// The same two boxes on every frame.
-    struct TwoBoxes(Vec<String>);
-
-    impl Detector for TwoBoxes {
-        fn class_names(&self) -> &[String] {
-            &self.0
-        }
-        fn native_size(&self) -> Option<InputSize> {
-            None
-        }
-        fn detect(
-            &mut self,
-            _: FrameWindow<'_>,
-            _: Option<InputSize>,
-        ) -> Result<DetectorOutput, DetectError> {
-            let b = |x| Detection::new(crate::core::BBox::from_xywh(x, 1.0, 4.0, 4.0), 0.9, 0);
-            Ok(DetectorOutput {
-                detections: vec![b(1.0), b(9.0)],
-                ..DetectorOutput::default()
-            })
-        }
     }
 
     /// Per frame: (vectors, their length) the context carried, if any.
@@ -309,7 +296,9 @@ mod tests {
         };
         let pipeline = |embedder: Option<crate::appearance::GreyPatch>| {
             let seen = SeenEmbeddings::default();
-            let stage = DetectStage::new(Box::new(TwoBoxes(vec!["drone".into()])), None, 1.0);
+            let b = |x| Detection::new(crate::core::BBox::from_xywh(x, 1.0, 4.0, 4.0), 0.9, 0);
+            let two = FixedBoxes::new(vec![b(1.0), b(9.0)]);
+            let stage = DetectStage::new(Box::new(two), None, 1.0);
             let mut p = Pipeline::new(
                 stage,
                 Box::new(crate::motion::NoMotion),

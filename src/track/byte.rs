@@ -345,15 +345,19 @@ impl ByteTracker {
         let tb: Vec<BBox> = rows.iter().map(|&i| all[i].bbox()).collect();
         let db: Vec<BBox> = dets.iter().map(|d| d.bbox).collect();
         let overlap = cost::distance(self.params.similarity, &tb, &db);
-        let mut dist = if fuse && self.params.fuse_score {
-            let scores: Vec<f32> = dets.iter().map(|d| d.score).collect();
-            cost::fuse_score(overlap.clone(), &scores)
-        } else {
-            overlap.clone()
+        let fused = |m: Matrix| {
+            if fuse && self.params.fuse_score {
+                let scores: Vec<f32> = dets.iter().map(|d| d.score).collect();
+                cost::fuse_score(m, &scores)
+            } else {
+                m
+            }
         };
-        let (Some(gate), Some(embeddings)) = (self.params.appearance, embeddings) else {
-            return dist;
+        // Without appearance the overlap matrix is the cost; with it, the gate needs it too.
+        let Some((gate, embeddings)) = self.params.appearance.zip(embeddings) else {
+            return fused(overlap);
         };
+        let mut dist = fused(overlap.clone());
         for (r, &i) in rows.iter().enumerate() {
             for (c, e) in embeddings.iter().enumerate() {
                 let appearance = match (&all[i].feature, e) {
