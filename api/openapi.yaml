@@ -417,7 +417,7 @@ components:
           oneOf:
             - type: "null"
             - type: object
-              required: [url, pace, loop, status, message, attempts, frames]
+              required: [url, pace, loop, status, message, attempts, frames, frame_rate]
               additionalProperties: false
               properties:
                 url: {type: string}
@@ -427,6 +427,7 @@ components:
                 message: {type: [string, "null"]}
                 attempts: {type: integer, minimum: 0}
                 frames: {type: integer, minimum: 0}
+                frame_rate: {type: [number, "null"], description: "The source's fps (declared, else the video's once it opened; null until then or when it has none): realtime pacing and the ByteTrack-family buffers follow it, as in the CLI."}
         config:
           type: object
           description: "The stream's effective config sections a stream may set (the operator's source, onnx and server sections are not shown)."

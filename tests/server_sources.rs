@@ -303,6 +303,74 @@ async fn replay_command_pushes_a_real_video() {
     server.shutdown().await.unwrap();
 }
 
+/// A video source's own frame rate reaches the tracker, as in the CLI: at the clip's 10 fps
+/// ByteTrack keeps a lost track int(10 / 30 x track_buffer 30) = 10 frames, so a box that is
+/// gone for 15 frames comes back as a new track (at the configured 30 fps it kept its id).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_video_sources_frame_rate_reaches_the_tracker() {
+    if !common::have_ffmpeg() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    make_ts_clip(tmp.path(), 4);
+    // A still box on frames 1-10 and 26-40 (replay rows count from 1), none in between.
+    let rows: String = (1..=40u32)
+        .filter(|t| *t <= 10 || *t >= 26)
+        .map(|t| format!("{t},-1,20,20,12,10,0.9,0\n"))
+        .collect();
+    std::fs::write(tmp.path().join("clip4.txt"), rows).unwrap();
+    let server = start(&[]).await;
+    let base = server.url();
+    let ws_base = base.replacen("http://", "ws://", 1);
+    let c = reqwest::Client::new();
+    let r = c
+        .post(format!("{base}/v1/streams"))
+        .json(&json!({
+            "id": "cam", "name": "clip4", "tracker": "bytetrack", "pace": "max",
+            "detector": format!("replay:{}", tmp.path().display()),
+            "source": tmp.path().join("clip4.ts").display().to_string(),
+        }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let (mut sub, _) = connect_async(format!("{ws_base}/v1/streams/cam/events?since=0"))
+        .await
+        .unwrap();
+    // Track ids by frame, until the source ends.
+    let mut ids: Vec<(u64, u64)> = Vec::new();
+    loop {
+        let m = tokio::time::timeout(Duration::from_secs(20), sub.next())
+            .await
+            .expect("events")
+            .unwrap()
+            .unwrap();
+        let Message::Text(t) = m else { continue };
+        let v: Value = serde_json::from_str(t.as_str()).unwrap();
+        if v["type"] == "source" && v["status"] == "ended" {
+            break;
+        }
+        if v["type"] == "frame" {
+            for track in v["tracks"].as_array().unwrap() {
+                ids.push((
+                    v["frame_id"].as_u64().unwrap(),
+                    track["id"].as_u64().unwrap(),
+                ));
+            }
+        }
+    }
+    let v: Value = get_json(&c, format!("{base}/v1/streams/cam")).await;
+    assert_eq!(v["source"]["frame_rate"], 10.0, "{v}");
+    let before: Vec<u64> = ids.iter().filter(|(f, _)| *f < 10).map(|p| p.1).collect();
+    let after: Vec<u64> = ids.iter().filter(|(f, _)| *f >= 26).map(|p| p.1).collect();
+    assert!(!before.is_empty() && !after.is_empty(), "{ids:?}");
+    assert!(
+        after.iter().all(|id| !before.contains(id)),
+        "the track outlived 10 fps' buffer: {ids:?}"
+    );
+    server.shutdown().await.unwrap();
+}
+
 /// A `seconds` long, 10 fps, 64x48 MPEG-TS clip made by ffmpeg (like `write_dets`' frames).
 fn make_ts_clip(dir: &Path, seconds: u32) -> Vec<u8> {
     let out = dir.join(format!("clip{seconds}.ts"));

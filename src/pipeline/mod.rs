@@ -87,6 +87,12 @@ impl Pipeline {
         self
     }
 
+    /// Replaces the tracker (its tracks are dropped): a server-side source learns its frame rate
+    /// only when it opens, after the stream's pipeline was built.
+    pub fn replace_tracker(&mut self, tracker: Box<dyn Tracker>) {
+        self.tracker = tracker;
+    }
+
     pub fn detector(&self) -> &dyn Detector {
         self.detect.detector()
     }

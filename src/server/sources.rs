@@ -113,7 +113,10 @@ fn pass(app: &Arc<App>, stream: &Arc<Stream>, handle: &tokio::runtime::Handle) -
         Err(e) => return PassEnd::Failed(0, e),
     };
     set_status(app, stream, "running", None, Extra::None);
-    let fps = spec.fps.or(src.info().fps).unwrap_or(25.0);
+    if spec.fps.is_none() {
+        stream.set_source_frame_rate(src.info().fps);
+    }
+    let fps = stream.frame_rate().unwrap_or(25.0);
     let overflow = app.config.server.limits.overflow;
     let start = Instant::now();
     let mut n: u64 = 0;

@@ -58,6 +58,11 @@ impl EventState {
         }
     }
 
+    /// The detector's class names the events use.
+    pub fn class_names(&self) -> &[String] {
+        &self.class_names
+    }
+
     fn class_name(&self, class: Option<u32>) -> Option<String> {
         class.map(|c| {
             self.class_names

@@ -43,15 +43,17 @@ pub async fn create(
     let spec = parse_spec(app, body, creation.declared)?;
     let (pipeline, names) = {
         let (app2, spec2) = (app.clone(), spec.clone());
-        tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2))
-            .await
-            .map_err(|e| {
-                ApiError::new(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    ErrorCode::Internal,
-                    e.to_string(),
-                )
-            })??
+        tokio::task::spawn_blocking(move || {
+            build_pipeline(&spec2, &app2, spec2.source.as_ref().and_then(|s| s.fps))
+        })
+        .await
+        .map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                ErrorCode::Internal,
+                e.to_string(),
+            )
+        })??
     };
     let (first_seq, id_base) = creation
         .resume
@@ -97,6 +99,7 @@ pub async fn create(
         ),
         persisted,
         source_status: Mutex::new(None),
+        source_frame_rate: Mutex::new(None),
         latest: Mutex::new(None),
         last_frame_id: AtomicU64::new(u64::MAX),
         target_present: Mutex::new(None),

@@ -111,6 +111,9 @@ pub struct Stream {
     /// Its saved state (`server.state_dir`), if the service keeps one.
     pub persisted: Option<Arc<super::state::Persisted>>,
     pub source_status: Mutex<Option<SourceStatus>>,
+    /// The frame rate a server-side source reported when it opened (a video's), for a source
+    /// whose definition declares none.
+    source_frame_rate: Mutex<Option<f64>>,
     pub latest: Mutex<Option<Arc<Frame>>>,
     pub last_frame_id: AtomicU64,
     pub target_present: Mutex<Option<bool>>,
@@ -124,6 +127,19 @@ pub struct Stream {
 impl Stream {
     pub fn id(&self) -> &str {
         &self.spec.id
+    }
+
+    /// The stream's frame rate: its source's declared `fps`, else what the source reported when
+    /// it opened; `None` for client-posted frames. Realtime pacing and the ByteTrack-family
+    /// buffers follow it, as the CLI's do.
+    pub fn frame_rate(&self) -> Option<f64> {
+        let declared = self.spec.source.as_ref().and_then(|s| s.fps);
+        declared.or(*self.source_frame_rate.lock().expect("rate lock"))
+    }
+
+    /// Records the rate a server-side source reported when it opened.
+    pub fn set_source_frame_rate(&self, rate: Option<f64>) {
+        *self.source_frame_rate.lock().expect("rate lock") = rate;
     }
 
     /// Frames waiting.

@@ -8,7 +8,7 @@ use crate::detect::{self, DetectError, Detector, DetectorOutput, DetectorSpec};
 use crate::pipeline::{DetectStage, Pipeline};
 use crate::server::App;
 use crate::server::error::{ApiError, ErrorCode};
-use crate::track;
+use crate::track::{self, Tracker};
 
 /// Keeps at most `max` detections (highest scores): the `server.limits.detections_per_frame`
 /// limit, applied before the tracker sees them.
@@ -48,22 +48,31 @@ impl Detector for LimitedDetector {
     }
 }
 
-/// Builds a stream's pipeline (on a blocking thread: detectors read files or load models).
+/// The stream's tracker for frames at `frame_rate` (ByteTrack-family buffers follow it; `None`:
+/// the trackers' configured `frame_rate`), as the CLI builds it.
+pub(super) fn build_tracker(
+    spec: &StreamSpec,
+    class_names: &[String],
+    frame_rate: Option<f64>,
+) -> Result<Box<dyn Tracker>, ApiError> {
+    let stream = track::StreamInfo { frame_rate };
+    track::build_for_stream(&spec.tracker, &spec.config.trackers(), class_names, &stream)
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))
+}
+
+/// Builds a stream's pipeline (on a blocking thread: detectors read files or load models) for
+/// frames at `frame_rate`.
 pub(super) fn build_pipeline(
     spec: &StreamSpec,
     app: &App,
+    frame_rate: Option<f64>,
 ) -> Result<(Pipeline, Vec<String>), ApiError> {
     let parsed = DetectorSpec::from_str(&spec.detector)
         .map_err(|e| ApiError::bad_request(ErrorCode::BadDetector, e.to_string()))?;
     let det = detect::build(&parsed, &spec.name, &spec.config)
         .map_err(|e| ApiError::bad_request(ErrorCode::BadDetector, e.to_string()))?;
     let names = det.class_names().to_vec();
-    // As the CLI does: ByteTrack-family buffers follow the source's declared frame rate.
-    let stream = track::StreamInfo {
-        frame_rate: spec.source.as_ref().and_then(|s| s.fps),
-    };
-    let tracker = track::build_for_stream(&spec.tracker, &spec.config.trackers(), &names, &stream)
-        .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
+    let tracker = build_tracker(spec, &names, frame_rate)?;
     let motion = track::motion_for(&spec.tracker, &spec.config.trackers())
         .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
     let limited = LimitedDetector {

@@ -36,6 +36,7 @@ impl Stream {
                 "message": st.message,
                 "attempts": st.attempts,
                 "frames": st.frames,
+                "frame_rate": self.frame_rate(),
             })
         });
         let state = if self.failed.lock().expect("failed lock").is_some() {

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use axum::http::StatusCode;
 
-use super::pipeline::build_pipeline;
+use super::pipeline::{build_pipeline, build_tracker};
 use super::{Job, Stream, now_unix};
 use crate::pipeline::Pipeline;
 use crate::server::App;
@@ -23,7 +23,21 @@ pub(super) async fn run_worker(
 ) {
     let id = stream.id().to_string();
     let mut pipeline = Some(pipeline);
+    // The rate the tracker was built for; a server-side source reports its own when it opens,
+    // before its first frame, and the tracker is rebuilt for it.
+    let mut tracker_rate = stream.spec.source.as_ref().and_then(|s| s.fps);
     while let Some(job) = stream.pop().await {
+        let rate = stream.frame_rate();
+        if rate != tracker_rate
+            && let Some(p) = pipeline.as_mut()
+        {
+            match build_tracker(&stream.spec, conv.class_names(), rate) {
+                Ok(tracker) => p.replace_tracker(tracker),
+                // Built before with the same definition: cannot fail; keep the old tracker if so.
+                Err(e) => tracing::warn!(stream = %id, "tracker for {rate:?} fps: {}", e.message),
+            }
+            tracker_rate = rate;
+        }
         app.metrics
             .queue_depth
             .with_label_values(&[&id])
@@ -186,7 +200,12 @@ pub(super) async fn run_worker(
                     app.publish(&stream, &event);
                 }
                 let (app2, spec2) = (app.clone(), stream.spec.clone());
-                match tokio::task::spawn_blocking(move || build_pipeline(&spec2, &app2)).await {
+                tracker_rate = stream.frame_rate();
+                match tokio::task::spawn_blocking(move || {
+                    build_pipeline(&spec2, &app2, tracker_rate)
+                })
+                .await
+                {
                     Ok(Ok((p, names))) => {
                         pipeline = Some(p);
                         // Ids go on after the old tracker's, never repeating.
