@@ -20,6 +20,9 @@ info:
     roots. Anything else answers 403 `not_allowed`, the same whether a path exists or not. A
     request with an `Origin` header other than the service's own or one of
     `server.allowed_origins` answers 403 `origin_not_allowed` (WebSocket handshakes included).
+    With auth off, a request whose `Host` is a name other than `localhost`, an entry of
+    `server.allowed_hosts` or an allowed origin's host (IP addresses pass) answers 403
+    `host_not_allowed`: DNS rebinding would otherwise make another site's page same-origin.
 
     Restarts: with `server.state_dir`, streams created here are saved and come back after a
     restart or a crash with their definitions, ids and sources; `[[streams]]` of the config start
@@ -151,7 +154,7 @@ paths:
               schema: {$ref: "#/components/schemas/Error"}
         "401": {$ref: "#/components/responses/Error"}
         "403":
-          description: "The source or detector is not allowed by the operator, or does not exist (`not_allowed`); another site's page (`origin_not_allowed`)."
+          description: "The source or detector is not allowed by the operator, or does not exist (`not_allowed`); another site's page (`origin_not_allowed`); with auth off, a host name the operator did not allow (`host_not_allowed`)."
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Error"}
@@ -328,7 +331,7 @@ components:
       name: id
       in: path
       required: true
-      schema: {type: string, pattern: "^[A-Za-z0-9_.-]{1,64}$"}
+      schema: {type: string, pattern: "^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$"}
     AccessToken:
       name: access_token
       in: query
@@ -385,7 +388,7 @@ components:
       additionalProperties: false
       description: Unknown keys (here and in `config`) are a 400 that names them all.
       properties:
-        id: {type: string, pattern: "^[A-Za-z0-9_.-]{1,64}$", description: "Default: s1, s2, ..."}
+        id: {type: string, pattern: "^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$", description: "Default: s1, s2, ..."}
         name: {type: string, description: "Sequence name the detector uses (replay reads DIR/NAME.txt); default: the id."}
         tracker: {type: string, description: "Default: pipeline.tracker (mdtc)."}
         detector: {type: string, description: "A detector spec: `auto` (the operator's onnx.model for grey frames, onnx.colour_model for colour frames), a model NAME of the models folder (uavdet_ir, yolox_nano, ...), replay:DIR under server.sources.allowed_roots, or an entry of server.allowed_detectors; default: server.default_detector (auto)."}

@@ -282,12 +282,14 @@ create(r#"{"detector": "replay:/x", "colour": 1, "config": {"mdtc": {"det_threso
         "bad_field",
     )
     .await;
-    expect_error_for(
-        create(r#"{"detector": "replay:/x", "id": "a/b"}"#),
-        400,
-        "bad_field",
-    )
-    .await;
+    for id in ["a/b", ".hidden"] {
+        expect_error_for(
+            create(&format!(r#"{{"detector": "replay:/x", "id": "{id}"}}"#)),
+            400,
+            "bad_field",
+        )
+        .await;
+    }
     expect_error_for(
         create(r#"{"detector": "replay:/x", "pace": "max"}"#),
         400,

@@ -246,4 +246,10 @@ fn a_corrupt_state_file_is_moved_aside_and_skipped_not_a_crash_loop() {
     });
     child.kill();
     assert!(state.join("streams/cam.json.corrupt").exists());
+    // One clear line says which file and why.
+    let log = child.log();
+    assert!(
+        log.contains("a stream state file cannot be read") && log.contains("cam.json"),
+        "{log}"
+    );
 }

@@ -90,6 +90,10 @@ async fn sources_and_detectors_the_operator_did_not_allow_are_refused_alike() {
         model.display().to_string(),
         "models/uavdet_ir.onnx".into(),
         "../models/uavdet_ir".into(),
+        // Names with an extension would be files of the server's working directory.
+        "Cargo.toml".into(),
+        "README.md".into(),
+        "x.ONNX".into(),
         replay.clone(),
     ] {
         let r = post_stream(&c, &base, json!({"detector": detector})).await;
@@ -399,4 +403,125 @@ async fn tls_serves_https_to_a_real_client_and_plain_http_gets_nothing() {
         )],
     );
     assert!(half.is_err());
+}
+
+/// `serve --demo` widens nothing: its stream is the operator's own, and its clip, detections and
+/// folder stay out of what a client may open.
+#[test]
+fn the_demo_stream_runs_but_clients_cannot_open_its_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demo = tmp.path().join("demo");
+    let dets = write_dets(&tmp.path().join("dets"), "clip", 5);
+    let args: Vec<String> = [
+        "--demo",
+        "--demo-dir",
+        &demo.display().to_string(),
+        "--set",
+        // The generated clip (no model, no shared video needed).
+        "server.default_detector=\"\"",
+        "--set",
+        &format!(
+            "server.sources.allowed_roots=[{:?}]",
+            dets.display().to_string()
+        ),
+    ]
+    .map(String::from)
+    .to_vec();
+    let server = ServeProcess::start(&args, &[("UAVTRACK_TOKENS", "")]);
+    let base = server.base.clone();
+    tokio::runtime::Runtime::new().unwrap().block_on(async {
+        let c = reqwest::Client::new();
+        // The generated clip (150 PNG frames) takes a few seconds to write in a debug build.
+        let mut running = false;
+        for _ in 0..1200 {
+            let v = get_json(&c, format!("{base}/v1/streams")).await;
+            if v["streams"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|s| s["id"] == "demo")
+            {
+                running = true;
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        assert!(running, "the demo stream never started");
+        let replay = format!("replay:{}", dets.display());
+        for source in [demo.join("clip"), demo.join("detections"), demo.clone()] {
+            let r = c
+                .post(format!("{base}/v1/streams"))
+                .json(&json!({"detector": replay, "source": source.display().to_string()}))
+                .send()
+                .await
+                .unwrap();
+            expect_error(r, 403, "not_allowed").await;
+        }
+        let r = c
+            .post(format!("{base}/v1/streams"))
+            .json(&json!({"detector": format!("replay:{}", demo.join("detections").display())}))
+            .send()
+            .await
+            .unwrap();
+        expect_error(r, 403, "not_allowed").await;
+    });
+}
+
+/// DNS rebinding: a page of `evil.example` whose name was made to resolve to 127.0.0.1 is
+/// same-origin with the service, so with auth off the service answers only to its IP addresses,
+/// `localhost` and the host names the operator lists; with tokens, auth guards every route.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_auth_off_only_allowed_host_names_are_answered() {
+    let server = start_strict(&[
+        "server.allowed_hosts=[\"cam.example\"]",
+        "server.allowed_origins=[\"https://ops.example.com\"]",
+    ])
+    .await;
+    let base = server.url();
+    let port = base.rsplit(':').next().unwrap().to_string();
+    let c = reqwest::Client::new();
+    let get = |host: String| {
+        c.get(format!("{base}/v1/streams"))
+            .header("host", host)
+            .send()
+    };
+    for host in [
+        format!("evil.example:{port}"),
+        "evil.example".into(),
+        "localhost.evil.example".into(),
+    ] {
+        expect_error(get(host).await.unwrap(), 403, "host_not_allowed").await;
+    }
+    // The web page too.
+    let r = c
+        .get(format!("{base}/"))
+        .header("host", format!("evil.example:{port}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 403);
+    for host in [
+        format!("127.0.0.1:{port}"),
+        format!("localhost:{port}"),
+        format!("[::1]:{port}"),
+        format!("cam.example:{port}"),
+        format!("ops.example.com:{port}"),
+    ] {
+        let r = get(host.clone()).await.unwrap();
+        assert_eq!(r.status(), 200, "{host}");
+    }
+    server.shutdown().await.unwrap();
+
+    // With tokens, the token decides, whatever the host.
+    let server = start_strict(&["server.auth.tokens=[\"t0k\"]"]).await;
+    let base = server.url();
+    let r = c
+        .get(format!("{base}/v1/streams"))
+        .header("host", "evil.example")
+        .bearer_auth("t0k")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    server.shutdown().await.unwrap();
 }

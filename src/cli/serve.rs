@@ -33,15 +33,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         config.server.bind = b.clone();
     }
     if args.demo {
-        // The demo's own clip, and nothing else, becomes a source clients may name.
         std::fs::create_dir_all(&args.demo_dir)
             .with_context(|| format!("cannot create {}", args.demo_dir.display()))?;
-        let roots = &mut config.server.sources.allowed_roots;
-        roots.push(args.demo_dir.display().to_string());
-        let video = crate::config::shared_dir().join(DEMO_VIDEO);
-        if video.is_file() {
-            roots.push(video.display().to_string());
-        }
     }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -75,12 +68,17 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
 /// The real video the demo stream shows, relative to the shared data.
 const DEMO_VIDEO: &str = "data/ir-drone/val/IR_DRONE_054.mp4";
 
-/// Creates the `demo` stream; says what it shows.
+/// Creates the `demo` stream as the operator's own (like a `[[streams]]` entry: its source is not
+/// added to what clients may open); says what it shows.
 async fn start_demo(
     server: &Server,
     config: &crate::config::Config,
     dir: &std::path::Path,
 ) -> anyhow::Result<String> {
+    let operator = crate::server::streams::Creation {
+        declared: true,
+        resume: None,
+    };
     let video = crate::config::shared_dir().join(DEMO_VIDEO);
     let detector = &config.server.default_detector;
     if video.is_file() && !detector.is_empty() {
@@ -91,7 +89,7 @@ async fn start_demo(
             "pace": "realtime",
             "loop": true,
         });
-        match crate::server::create_stream(&server.app, &body).await {
+        match crate::server::create_stream_as(&server.app, &body, operator).await {
             Ok(_) => return Ok(format!("{} through {detector}", video.display())),
             Err(e) => eprintln!(
                 "the demo cannot run {} through {detector} ({e}); showing the generated clip instead",
@@ -117,7 +115,7 @@ async fn start_demo(
         "fps": 10.0,
         "loop": true,
     });
-    crate::server::create_stream(&server.app, &body)
+    crate::server::create_stream_as(&server.app, &body, operator)
         .await
         .map_err(|e| anyhow::anyhow!("cannot create the demo stream: {e}"))?;
     Ok("a generated clip with simulated detections".into())

@@ -15,6 +15,7 @@ pub struct ServerConfig {
     pub default_detector: String,
     pub allowed_detectors: Vec<String>,
     pub allowed_origins: Vec<String>,
+    pub allowed_hosts: Vec<String>,
     pub state_dir: String,
     pub tls: TlsConfig,
     pub auth: AuthConfig,

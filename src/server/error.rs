@@ -48,6 +48,8 @@ error_codes! {
     EncodeFailed = "encode_failed",
     FrameIdConflict = "frame_id_conflict",
     FrameTooLarge = "frame_too_large",
+    /// With auth off, a `Host` name the operator did not allow (DNS rebinding).
+    HostNotAllowed = "host_not_allowed",
     Internal = "internal",
     MethodNotAllowed = "method_not_allowed",
     NotAllowed = "not_allowed",

@@ -148,6 +148,8 @@ pub struct Policy {
     urls: Vec<UrlPattern>,
     detectors: Vec<String>,
     origins: Vec<String>,
+    /// Host names answered without auth: `server.allowed_hosts` and the allowed origins' hosts.
+    hosts: Vec<String>,
 }
 
 /// The one answer to a source or detector the operator did not allow (or that does not exist).
@@ -161,13 +163,12 @@ fn not_allowed(what: &str, keys: &str) -> ApiError {
     )
 }
 
-/// A model NAME of the models folders: one file stem, no path.
+/// A model NAME of the models folders: one file stem, no path and no dot (a name with an
+/// extension, `Cargo.toml` or `x.ONNX`, would be opened as a file of the working directory).
 fn is_model_name(s: &str) -> bool {
     !s.is_empty()
-        && !s.starts_with('.')
         && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
-        && !s.ends_with(".onnx")
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_'))
 }
 
 impl Policy {
@@ -205,11 +206,23 @@ impl Policy {
         if !s.default_detector.is_empty() {
             detectors.push(s.default_detector.clone());
         }
+        let origin_hosts = s.allowed_origins.iter().filter_map(|o| {
+            url::Url::parse(o)
+                .ok()
+                .and_then(|u| u.host_str().map(str::to_string))
+        });
+        let hosts = s
+            .allowed_hosts
+            .iter()
+            .cloned()
+            .chain(origin_hosts)
+            .collect();
         Ok(Self {
             roots,
             urls,
             detectors,
             origins: s.allowed_origins.clone(),
+            hosts,
         })
     }
 
@@ -278,6 +291,22 @@ impl Policy {
         })
     }
 
+    /// Whether a request for this `Host` header (`name[:port]`) may be answered while auth is
+    /// off: an IP address, `localhost`, or a name of `server.allowed_hosts` or of an allowed
+    /// origin. Any other name is a page that made its own name resolve here (DNS rebinding).
+    pub fn host_allowed(&self, host: &str) -> bool {
+        if host.starts_with('[') {
+            return true; // an IPv6 literal
+        }
+        let name = match host.rsplit_once(':') {
+            Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) => name,
+            _ => host,
+        };
+        name.parse::<std::net::Ipv4Addr>().is_ok()
+            || name.eq_ignore_ascii_case("localhost")
+            || self.hosts.iter().any(|h| h.eq_ignore_ascii_case(name))
+    }
+
     /// `server.allowed_origins`, for the CORS answers.
     pub fn cross_origins(&self) -> &[String] {
         &self.origins
@@ -291,6 +320,34 @@ mod tests {
     fn policy(sets: &[String]) -> Policy {
         let config = Config::load(None, sets).unwrap();
         Policy::from_config(&config).unwrap()
+    }
+
+    #[test]
+    fn host_names_answered_without_auth_are_ips_localhost_and_the_listed_ones() {
+        let p = policy(&[
+            "server.allowed_hosts=[\"Cam.Example\"]".into(),
+            "server.allowed_origins=[\"https://ops.example.com:8443\"]".into(),
+        ]);
+        for ok in [
+            "127.0.0.1:8080",
+            "10.1.2.3",
+            "[::1]:8080",
+            "localhost",
+            "LOCALHOST:80",
+            "cam.example:8080",
+            "ops.example.com",
+        ] {
+            assert!(p.host_allowed(ok), "{ok}");
+        }
+        for refused in [
+            "evil.example",
+            "evil.example:8080",
+            "localhost.evil.example",
+            "127.0.0.1.evil.example",
+            "cam.example.evil:80",
+        ] {
+            assert!(!p.host_allowed(refused), "{refused}");
+        }
     }
 
     #[test]

@@ -105,14 +105,25 @@ fn cors(app: &App) -> tower_http::cors::CorsLayer {
 /// Refuses (403) a request whose `Origin` is neither the service's own page nor one of
 /// `server.allowed_origins`: a web page of another site must not drive the API or subscribe
 /// to tracks through the operator's browser (WebSocket handshakes are not covered by CORS).
+/// With auth off, a request for a host name the operator did not allow is refused too: a page
+/// whose own name was made to resolve to this machine is same-origin with it (DNS rebinding).
 async fn check_origin(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
-    let Some(origin) = req.headers().get(header::ORIGIN) else {
-        return next.run(req).await;
-    };
     let host = req
         .headers()
         .get(header::HOST)
         .and_then(|h| h.to_str().ok());
+    if app.tokens.is_empty() && host.is_some_and(|h| !app.policy.host_allowed(h)) {
+        return ApiError::new(
+            StatusCode::FORBIDDEN,
+            ErrorCode::HostNotAllowed,
+            "with auth off this service answers only to its IP addresses, localhost and \
+             server.allowed_hosts",
+        )
+        .into_response();
+    }
+    let Some(origin) = req.headers().get(header::ORIGIN) else {
+        return next.run(req).await;
+    };
     let allowed = origin
         .to_str()
         .is_ok_and(|o| app.policy.origin_allowed(o, host));

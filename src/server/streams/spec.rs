@@ -61,8 +61,11 @@ pub struct StreamSpec {
     pub source: Option<SourceSpec>,
 }
 
+/// 1-64 characters of A-Z a-z 0-9 - _ . that do not start with a dot (its saved file would be a
+/// hidden one, which a restart skips).
 fn valid_id(id: &str) -> bool {
     (1..=64).contains(&id.len())
+        && !id.starts_with('.')
         && id
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
@@ -94,7 +97,7 @@ pub fn parse_spec(app: &App, body: &Value, trusted: bool) -> Result<StreamSpec, 
         Some(id) if !valid_id(&id) => {
             return Err(ApiError::bad_request(
                 ErrorCode::BadField,
-                "`id` must be 1-64 characters of A-Z a-z 0-9 - _ .",
+                "`id` must be 1-64 characters of A-Z a-z 0-9 - _ . and not start with a dot",
             ));
         }
         Some(id) => id,
