@@ -8,6 +8,9 @@ services:
     # Inside the container the service binds 0.0.0.0; the port is published on loopback only.
     command: ["serve", "--bind", "0.0.0.0:8080", "--demo", "--demo-dir", "/tmp/demo",
               "--set", "server.auth.allow_public_bind_without_tokens=true",
+              # Prometheus scrapes it by its service name (with auth off, only IPs, localhost
+              # and these names are answered: docs/security.md).
+              "--set", "server.allowed_hosts=[\"uavtrack\"]",
               "--set", "server.state_dir=\"/var/lib/uavtrack/state\""]
     ulimits:
       nofile: {soft: 20000, hard: 20000}

@@ -13,6 +13,9 @@ services:
     # UAVTRACK_TOKENS (and drop the opt-in) before publishing it anywhere else.
     command: ["serve", "--bind", "0.0.0.0:8080", "--demo", "--demo-dir", "/tmp/demo",
               "--set", "server.auth.allow_public_bind_without_tokens=true",
+              # Prometheus scrapes it by its service name (with auth off, only IPs, localhost
+              # and these names are answered: docs/security.md).
+              "--set", "server.allowed_hosts=[\"uavtrack\"]",
               "--set", "server.state_dir=\"/var/lib/uavtrack/state\""]
     environment:
       RUST_LOG: info

@@ -117,6 +117,36 @@ fn compose_and_dockerfile_name_what_they_use() {
     }
 }
 
+/// Prometheus scrapes the service by its compose name: with auth off (the compose files' opt-in)
+/// that host must be one the service answers (DNS-rebinding guard, `server.allowed_hosts`).
+#[test]
+fn the_compose_services_answer_the_host_prometheus_scrapes() {
+    let prom: serde_yaml::Value =
+        serde_yaml::from_str(&std::fs::read_to_string(docker("prometheus.yml")).unwrap()).unwrap();
+    let target = prom["scrape_configs"][0]["static_configs"][0]["targets"][0]
+        .as_str()
+        .unwrap()
+        .to_string();
+    for file in ["compose.yaml", "compose.offline.yaml"] {
+        let c: serde_yaml::Value =
+            serde_yaml::from_str(&std::fs::read_to_string(docker(file)).unwrap()).unwrap();
+        let command: Vec<&str> = c["services"]["uavtrack"]["command"]
+            .as_sequence()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        let sets: Vec<String> = command
+            .windows(2)
+            .filter(|w| w[0] == "--set")
+            .map(|w| w[1].to_string())
+            .collect();
+        let config = uavtrack::config::Config::load(None, &sets).unwrap();
+        let policy = uavtrack::server::policy::Policy::from_config(&config).unwrap();
+        assert!(policy.host_allowed(&target), "{file} refuses {target}");
+    }
+}
+
 /// The `COPY SRC DEST` sources of the Dockerfile stage that starts with `FROM {image}`.
 fn stage_copies(dockerfile: &str, image: &str) -> Vec<String> {
     let stage = dockerfile
