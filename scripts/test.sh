@@ -7,8 +7,10 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo fmt --check
 cargo clippy --all-targets --locked -- -D warnings
-# The bare library (and CLI) without the service and ONNX Runtime: no axum, tokio, reqwest, ort.
+# The bare library (and CLI) without the service and ONNX Runtime: no axum, tokio, reqwest, ort;
+# linted, built, and its unit tests run.
 cargo clippy --no-default-features --locked -- -D warnings
+cargo test --no-default-features --lib --locked
 cargo test --locked
 # The training code's fast tests (numpy only; the training itself never runs in CI).
 [ -x .venv-pytest/bin/pytest ] || {
