@@ -63,6 +63,12 @@ VARIANTS = [
     # the detector-only baseline at the same operating points (a fair comparison)
     ("detector-only theta_d 0.35", "best_detection", None, ["mdtc.det_thresh=0.35"]),
     ("detector-only theta_d 0.45", "best_detection", None, ["mdtc.det_thresh=0.45"]),
+    # how much drone evidence a track needs before it is reported (false drones on distractor
+    # videos against frames lost at a drone's start)
+    ("evidence_thresh 4.5 (else default)", "mdtc", None, ["mdtc.evidence_thresh=4.5"]),
+    ("evidence_thresh 6 (else default)", "mdtc", None, ["mdtc.evidence_thresh=6.0"]),
+    ("evidence_decay 0.95 (else default)", "mdtc", None, ["mdtc.evidence_decay=0.95"]),
+    ("confirm 2 (else default)", "mdtc", None, ["mdtc.confirm_frames=2"]),
 ]
 
 
