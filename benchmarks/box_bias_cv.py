@@ -27,7 +27,6 @@ Scores: mean IoU of the pairs and the share of them at IoU >= 0.5 (what AP50 cou
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -90,7 +89,6 @@ def main():
     ap.add_argument("--conf", type=float, default=0.25)
     ap.add_argument("--iou", type=float, default=0.3)
     ap.add_argument("--out", type=Path)
-    ap.add_argument("--json", type=Path, help="the held-out offset fitted on both folds, for export.py")
     a = ap.parse_args()
     held = [arrays(p, a.labels, a.conf, a.iou) for p in a.heldout]
     ins = [arrays(p, a.labels, a.conf, a.iou) for p in a.insample] if a.insample else None
@@ -123,16 +121,13 @@ def main():
         lines.append(f"| {name} | {m0:.4f} | {m1:.4f} | {r0:.4f} | {r1:.4f} | {p0} / {p1} |")
     both_d = np.concatenate([h[0] for h in held])
     both_g = np.concatenate([h[1] for h in held])
-    pooled = {"fitted_on": "box_bias_cv.py: both fold detectors' held-out train videos",
-              "box_bias": [round(float((both_g[:, i] - both_d[:, i]).mean()), 3) for i in (2, 3)],
-              "affine": fit_affine(both_d, both_g)[1], "pairs": int(len(both_d))}
-    lines += ["", f"Fitted on both folds' held-out pairs: offset {pooled['box_bias']}, affine (a_w, b_w, w0, a_h, b_h, h0) {pooled['affine']}."]
+    offsets = [round(float((both_g[:, i] - both_d[:, i]).mean()), 3) for i in (2, 3)]
+    lines += ["", f"Fitted on both folds' held-out pairs: offset {offsets}, affine (a_w, b_w, w0, a_h, b_h, h0) "
+              f"{fit_affine(both_d, both_g)[1]}."]
     text = "\n".join(lines) + "\n"
     print(text)
     if a.out:
         a.out.write_text(text)
-    if a.json:
-        a.json.write_text(json.dumps(pooled, indent=1))
 
 
 if __name__ == "__main__":
