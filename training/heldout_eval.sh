@@ -3,7 +3,9 @@
 # on its held-out videos, `uavtrack eval detect` on those detections (train-only figures, for
 # choosing between training recipes without looking at val):
 #   bash training/heldout_eval.sh checkpoints/uavdet_ir_fold0_hard.pt runs/fold0_hard ../benchmarks/results/fold0-held-out.txt
-# Writes RUN/raw.onnx, RUN/heldout-dets-raw/, RUN/heldout-eval.json (score >= detector.score_thresh).
+# Writes RUN/raw.onnx, RUN/heldout-dets-raw/, RUN/heldout-eval.json (score >= detector.score_thresh);
+# with INSAMPLE=1 also RUN/insample-dets-raw/: the first 30 train drone videos it trained on
+# (what finalize.sh fits the size offset on; ../benchmarks/box_bias_cv.py compares the two).
 set -euo pipefail
 cd "$(dirname "$0")"
 CKPT=$1
@@ -21,6 +23,11 @@ VIDEOS=$(sed "s|.*|$TRAIN/&.mp4|" "$LIST")
 if [ ! -f "$RUN/heldout-dets-raw/summary.json" ]; then
   ../target/release/uavtrack detect --input $VIDEOS --detector "$RUN/raw.onnx" \
       --out "$RUN/heldout-dets-raw" --set onnx.intra_threads=1 > /dev/null
+fi
+if [ "${INSAMPLE:-0}" = 1 ] && [ ! -f "$RUN/insample-dets-raw/summary.json" ]; then
+  OWN=$(ls "$TRAIN"/*_DRONE_*.mp4 | grep -v -F -f <(sed 's|.*|/&.mp4|' "$LIST") | awk 'NR <= 30')
+  ../target/release/uavtrack detect --input $OWN --detector "$RUN/raw.onnx" \
+      --out "$RUN/insample-dets-raw" --set onnx.intra_threads=1 > /dev/null
 fi
 ../target/release/uavtrack eval detect --input $VIDEOS --labels "$TRAIN" \
     --detector "replay:$RUN/heldout-dets-raw" --json > "$RUN/heldout-eval.json"
