@@ -44,7 +44,7 @@ pub async fn create(
     let (pipeline, names) = {
         let (app2, spec2) = (app.clone(), spec.clone());
         tokio::task::spawn_blocking(move || {
-            build_pipeline(&spec2, &app2, spec2.source.as_ref().and_then(|s| s.fps))
+            build_pipeline(&spec2, &app2, spec2.declared_frame_rate())
         })
         .await
         .map_err(|e| {

@@ -133,8 +133,9 @@ impl Stream {
     /// it opened; `None` for client-posted frames. Realtime pacing and the ByteTrack-family
     /// buffers follow it, as the CLI's do.
     pub fn frame_rate(&self) -> Option<f64> {
-        let declared = self.spec.source.as_ref().and_then(|s| s.fps);
-        declared.or(*self.source_frame_rate.lock().expect("rate lock"))
+        self.spec
+            .declared_frame_rate()
+            .or(*self.source_frame_rate.lock().expect("rate lock"))
     }
 
     /// Records the rate a server-side source reported when it opened.

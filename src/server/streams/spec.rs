@@ -61,6 +61,13 @@ pub struct StreamSpec {
     pub source: Option<SourceSpec>,
 }
 
+impl StreamSpec {
+    /// The frame rate its server-side source declares (`fps`), if any.
+    pub fn declared_frame_rate(&self) -> Option<f64> {
+        self.source.as_ref().and_then(|s| s.fps)
+    }
+}
+
 /// 1-64 characters of A-Z a-z 0-9 - _ . that do not start with a dot (its saved file would be a
 /// hidden one, which a restart skips).
 fn valid_id(id: &str) -> bool {

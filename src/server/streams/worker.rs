@@ -25,7 +25,7 @@ pub(super) async fn run_worker(
     let mut pipeline = Some(pipeline);
     // The rate the tracker was built for; a server-side source reports its own when it opens,
     // before its first frame, and the tracker is rebuilt for it.
-    let mut tracker_rate = stream.spec.source.as_ref().and_then(|s| s.fps);
+    let mut tracker_rate = stream.spec.declared_frame_rate();
     while let Some(job) = stream.pop().await {
         let rate = stream.frame_rate();
         if rate != tracker_rate
