@@ -396,7 +396,7 @@ components:
         target_classes: {type: array, items: {type: string}, description: "mdtc.target_classes."}
         config:
           type: object
-          description: 'Per-stream overrides of the config, by section ({"mdtc": {"det_thresh": 0.3}}) or dotted key ({"mdtc.det_thresh": 0.3}); not server, source or onnx (set by the operator only: programs, model folders).'
+          description: 'Per-stream overrides of the config, by section ({"mdtc": {"det_thresh": 0.3}}, {"soar": {"policy": "learned"}} for an adaptive detector input size) or dotted key ({"mdtc.det_thresh": 0.3}); not server, source or onnx (set by the operator only: programs, model folders).'
         source: {type: string, description: "Video file or image folder under server.sources.allowed_roots, or an rtsp:// http:// https:// rtmp:// udp:// tcp:// srt:// URL matching server.sources.allowed_urls, pulled by the server through ffmpeg (nothing is allowed by default: 403 not_allowed). A live URL that fails, ends, or sends no data for source.network_timeout_s (a stalled camera) is retried with backoff (server.sources); the stream's source status and `source` messages say why."}
         pace: {enum: [realtime, max], description: "realtime: at the source's rate, a full queue follows server.limits.overflow; max: as fast as processed, nothing dropped."}
         loop: {type: boolean, description: "Restart a file source at its end."}

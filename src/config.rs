@@ -11,6 +11,7 @@ use thiserror::Error;
 pub mod server;
 
 use self::server::ServerConfig;
+use crate::soar::SoarConfig;
 use crate::track::botsort::BotSortConfig;
 use crate::track::bytetrack::ByteTrackConfig;
 use crate::track::mdtc::MdtcConfig;
@@ -30,6 +31,7 @@ pub struct Config {
     pub source: SourceConfig,
     pub detector: DetectorConfig,
     pub onnx: OnnxConfig,
+    pub soar: SoarConfig,
     pub mdtc: MdtcConfig,
     pub sort: SortConfig,
     pub bytetrack: ByteTrackConfig,
@@ -358,6 +360,7 @@ impl Config {
                 path: format!("server.{key}"),
                 message,
             })?;
+        section("soar", self.soar.validate())?;
         section("mdtc", self.mdtc.validate())?;
         section("sort", self.sort.validate())?;
         section("bytetrack", self.bytetrack.validate())?;

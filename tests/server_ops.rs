@@ -22,6 +22,7 @@ pub const METRICS: &[&str] = &[
     "uavtrack_stage_seconds_bucket",
     "uavtrack_detector_input_size",
     "uavtrack_detector_gflops_total",
+    "uavtrack_detector_gflops_saved_total",
     "uavtrack_active_tracks",
     "uavtrack_ws_subscribers",
     "uavtrack_ws_lagged_messages_total",
@@ -183,6 +184,51 @@ async fn default_model_is_loaded_before_ready_and_runs_on_real_frames() {
     assert_eq!(
         metric(&text, "uavtrack_stage_seconds_count{stage=\"resize\"}"),
         Some(5.0)
+    );
+    assert_eq!(
+        metric(&text, "uavtrack_detector_gflops_saved_total{stream=\"ir\"}"),
+        Some(0.0),
+        "a fixed-size stream saves nothing"
+    );
+    // A stream of its own with an adaptive input size (soar): what it did not spend, against
+    // every frame at the largest of soar.sizes, is counted beside what it spent.
+    let r = c
+        .post(format!("{base}/v1/streams"))
+        .json(&json!({"id": "soar", "config": {"soar": {"policy": "heuristic", "window": 2}}}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let mut sizes = Vec::new();
+    for i in 1..=5 {
+        let jpeg = std::fs::read(tmp.path().join(format!("{i:02}.jpg"))).unwrap();
+        let v: Value = c
+            .post(format!("{base}/v1/streams/soar/frames"))
+            .header("content-type", "image/jpeg")
+            .body(jpeg)
+            .send_json()
+            .await;
+        sizes.push(v["input_size"][0].as_u64().unwrap());
+    }
+    assert_eq!(
+        &sizes[..2],
+        &[320, 320],
+        "the first window runs at the largest size"
+    );
+    assert!(
+        sizes.iter().all(|w| [160, 256, 320].contains(w)),
+        "{sizes:?}"
+    );
+    let text = get_text(&c, format!("{base}/metrics")).await;
+    let spent = metric(&text, "uavtrack_detector_gflops_total{stream=\"soar\"}").unwrap();
+    let saved = metric(
+        &text,
+        "uavtrack_detector_gflops_saved_total{stream=\"soar\"}",
+    )
+    .unwrap();
+    assert!(
+        (spent + saved - 5.0 * per_frame).abs() < 1e-6,
+        "spent {spent} + saved {saved} vs 5 x {per_frame} ({sizes:?})"
     );
     server.shutdown().await.unwrap();
 

@@ -189,3 +189,57 @@ fn without_detector_the_bundled_model_runs() {
         serde_json::from_slice(&std::fs::read(out.join("clip.json")).unwrap()).unwrap();
     assert_eq!(res["res"].as_array().unwrap().len(), 3);
 }
+
+#[test]
+fn summary_reports_the_compute_and_the_frames_run_at_each_size() {
+    if !common::have_onnxruntime() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("clip");
+    write_clip(&clip, 6);
+    let summary = |out: &Path, sets: &[&str]| {
+        let mut args = vec![
+            "track",
+            "--input",
+            clip.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let o = uavtrack(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        s["clip"].clone()
+    };
+    // Fixed at the native size: the card's GFLOPs on every frame.
+    let fixed = summary(&tmp.path().join("fixed"), &[]);
+    assert_eq!(fixed["frames_at_size"], serde_json::json!({"320x256": 6}));
+    let card: toml::Table = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/uavdet_ir.toml"),
+    )
+    .unwrap()
+    .parse()
+    .unwrap();
+    let per_frame = card["gflops"].as_float().unwrap();
+    assert!((fixed["detector_gflops"].as_f64().unwrap() - 6.0 * per_frame).abs() < 1e-9);
+    // Fixed at a quarter of the area: a quarter of the compute.
+    let small = summary(&tmp.path().join("small"), &["detector.input_size=160x128"]);
+    assert_eq!(small["frames_at_size"], serde_json::json!({"160x128": 6}));
+    assert!((small["detector_gflops"].as_f64().unwrap() - 1.5 * per_frame).abs() < 1e-9);
+    // A windowed policy: every frame at one of soar.sizes, the first window at the largest.
+    let adaptive = summary(
+        &tmp.path().join("adaptive"),
+        &["soar.policy=heuristic", "soar.window=2"],
+    );
+    let at = adaptive["frames_at_size"].as_object().unwrap();
+    assert_eq!(at.values().map(|v| v.as_u64().unwrap()).sum::<u64>(), 6);
+    assert!(at["320x256"].as_u64().unwrap() >= 2, "{at:?}");
+    assert!(
+        at.keys()
+            .all(|k| ["160x128", "256x192", "320x256"].contains(&k.as_str()))
+    );
+}

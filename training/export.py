@@ -21,6 +21,7 @@ import onnx
 import onnxruntime as ort
 import torch
 
+from activation_output import add_activation_output
 from data import CLASSES, DEFAULT_DATASET, HISTORY, FrameSet, letterbox
 from model import MAX_STRIDE, Export, fuse_space_to_depth, load
 
@@ -78,7 +79,7 @@ def main():
         dynamic_axes={"images": {2: "height", 3: "width"}, "output0": {2: "anchors"}},
         opset_version=a.opset, do_constant_folding=True, dynamo=False,
     )
-    m = onnx.load(str(a.out))
+    m = add_activation_output(onnx.load(str(a.out)))
     names = {i: c for i, c in enumerate(CLASSES)}
     for k, v in {"names": str(names), "stride": str(MAX_STRIDE), "imgsz": "[256, 320]",
                  "task": "detect", "history": str(HISTORY),

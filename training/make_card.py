@@ -92,6 +92,7 @@ def main():
     L.append(f"classes = [{', '.join(q(c) for c in CLASSES)}]")
     L.append('layout = "ultralytics"  # output0 [1, 4+nc, N]: cx, cy, w, h (input px), sigmoid scores')
     L.append('output = "output0"')
+    L.append('activation_output = "activation"  # mean |stride-32 features|: the SOAR state (activation_output.py)')
     nw, nh = (int(v) for v in a.native_size.split("x"))
     L.append(f"gflops = {2 * macs(str(a.onnx), nw, nh) / 1e9:.4f}  # at native_size (training/model_flops.py)")
     L.append('licence = "MIT OR Apache-2.0"  # the weights; training data CC0 1.0')

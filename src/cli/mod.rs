@@ -9,6 +9,7 @@ pub mod replay;
 #[cfg(feature = "server")]
 pub mod serve;
 pub mod simulate;
+pub mod soar;
 pub mod track;
 
 use std::path::PathBuf;
@@ -42,6 +43,8 @@ pub enum Command {
     Gmc(gmc::GmcArgs),
     /// Run the whole pipeline on a generated clip and score it.
     Demo(demo::DemoArgs),
+    /// Adaptive input resolution (SOAR): collect the offline data its policies learn from.
+    Soar(soar::SoarArgs),
     /// Run the HTTP/WebSocket service (ingest, live events, metrics, web page).
     #[cfg(feature = "server")]
     Serve(serve::ServeArgs),
@@ -76,6 +79,7 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::SimulateDetections(args) => simulate::run(&args),
         Command::Gmc(args) => gmc::run(&args),
         Command::Demo(args) => demo::run(&args),
+        Command::Soar(args) => soar::run(&args),
         #[cfg(feature = "server")]
         Command::Serve(args) => serve::run(&args),
         #[cfg(feature = "server")]

@@ -2,6 +2,7 @@
 //! `NAME.json` (Anti-UAV format) for single-target trackers, `NAME.txt` (MOTChallenge) for
 //! multi-object ones.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -68,6 +69,11 @@ struct SequenceSummary {
     seconds: f64,
     fps: f64,
     detector_ms_mean: f64,
+    /// Detector compute over the sequence (when the model card gives `gflops`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    detector_gflops: Option<f64>,
+    /// Frames the detector ran at each input size ("WxH"; the resolution policy's choices).
+    frames_at_size: BTreeMap<String, u64>,
     tracker_us_mean: f64,
     tracker_us_p99: f64,
 }
@@ -144,7 +150,7 @@ enum Collected {
 }
 
 /// The sequence's detector: `spec`, else its own `det/det.txt`, else `onnx.model`.
-fn detector_for(
+pub(crate) fn detector_for(
     seq: &Sequence,
     spec: Option<&DetectorSpec>,
     config: &Config,
@@ -185,7 +191,7 @@ fn track_sequence(
             track::motion_only()
         );
     }
-    let stage = DetectStage::from_config(detector, config).with_stills(frames.info().stills);
+    let stage = DetectStage::from_config(detector, config)?.with_stills(frames.info().stills);
     let motion = track::motion_for(tracker_name, &config.trackers())?;
     let mut pipeline = Pipeline::new(stage, motion, tracker);
     if let Some(embedder) = track::embedder_for(tracker_name, &config.trackers())? {
@@ -195,6 +201,8 @@ fn track_sequence(
     let mut collected = Collected::None;
     let mut n = 0u64;
     let (mut detect_time, mut track_time) = (Duration::ZERO, Duration::ZERO);
+    let mut gflops: Option<f64> = None;
+    let mut frames_at_size = BTreeMap::new();
     // Per-frame tracker times for the p99; one f64 per frame of a file, so bounded by its length.
     let mut track_us = Vec::new();
     let start = Instant::now();
@@ -204,6 +212,12 @@ fn track_sequence(
         detect_time += result.detect_time;
         track_time += result.track_time;
         track_us.push(result.track_time.as_secs_f64() * 1e6);
+        if let Some(g) = result.gflops {
+            *gflops.get_or_insert(0.0) += g;
+        }
+        if let Some(size) = result.input_size {
+            *frames_at_size.entry(size.to_string()).or_insert(0) += 1;
+        }
         n += 1;
         collect(&mut collected, result.index, result.output)?;
         bar.inc(1);
@@ -227,6 +241,8 @@ fn track_sequence(
         seconds,
         fps: n as f64 / seconds.max(1e-9),
         detector_ms_mean: detect_time.as_secs_f64() * 1e3 / n as f64,
+        detector_gflops: gflops,
+        frames_at_size,
         tracker_us_mean: track_time.as_secs_f64() * 1e6 / n as f64,
         tracker_us_p99: quantiles(&track_us, &[0.99]).map_or(0.0, |q| q[0]),
     })

@@ -27,6 +27,9 @@ pub struct DetectorOutput {
     pub gflops: Option<f64>,
     /// The input size actually used, when the detector resizes.
     pub input_size: Option<InputSize>,
+    /// Mean magnitude of the model's coarse feature map, when its card names that output
+    /// (`activation_output`): the SOAR state's view of how busy the scene looks to the detector.
+    pub activation: Option<f32>,
 }
 
 #[derive(Debug, Error)]

@@ -6,7 +6,7 @@ use super::history::FrameHistory;
 use crate::config::Config;
 use crate::core::{Frame, FrameMeta, FrameWindow, InputSize};
 use crate::detect::{DetectError, Detector, DetectorOutput};
-use crate::soar::{FixedResolution, ResolutionPolicy};
+use crate::soar::{self, FixedResolution, ResolutionPolicy, SoarError};
 
 pub struct DetectStage {
     detector: Box<dyn Detector>,
@@ -45,13 +45,14 @@ impl DetectStage {
         self
     }
 
-    /// [`DetectStage::new`] with the config's input size and history gap.
-    pub fn from_config(detector: Box<dyn Detector>, config: &Config) -> Self {
-        Self::new(
+    /// The config's resolution policy (`[soar]`; `fixed` = `detector.input_size`) and history gap.
+    pub fn from_config(detector: Box<dyn Detector>, config: &Config) -> Result<Self, SoarError> {
+        let policy = soar::build(&config.soar, config.input_size(), &config.onnx)?;
+        Ok(Self::with_policy(
             detector,
-            config.input_size(),
+            policy,
             config.detector.history_max_gap_s,
-        )
+        ))
     }
 
     pub fn detector(&self) -> &dyn Detector {
@@ -69,15 +70,16 @@ impl DetectStage {
         let size = self.resolution.input_size();
         let out = self.detector.detect(self.history.window(frame), size);
         self.history.push(frame);
-        self.observed(out)
+        self.observed(frame, out)
     }
 
     fn observed(
         &mut self,
+        frame: &Frame,
         out: Result<DetectorOutput, DetectError>,
     ) -> Result<DetectorOutput, DetectError> {
         if let Ok(o) = &out {
-            self.resolution.observe(o);
+            self.resolution.observe(frame, o);
         }
         out
     }
@@ -89,7 +91,7 @@ impl DetectStage {
         self.resolution.reset();
         let size = self.resolution.input_size();
         let out = self.detector.detect(FrameWindow::still(frame), size);
-        self.observed(out)
+        self.observed(frame, out)
     }
 
     /// A frame without pixels (replay detectors answer from its index); it breaks the history.
@@ -172,7 +174,7 @@ mod tests {
                 height: 32,
             })
         }
-        fn observe(&mut self, output: &DetectorOutput) {
+        fn observe(&mut self, _: &Frame, output: &DetectorOutput) {
             let w = output.input_size.map_or(0, |s| s.width);
             self.0.lock().unwrap().push(format!("saw {w}"));
         }

@@ -39,6 +39,7 @@ pub struct Metrics {
     pub stage_seconds: HistogramVec,
     pub detector_input_pixels: IntGaugeVec,
     pub detector_gflops: prometheus::CounterVec,
+    pub detector_gflops_saved: prometheus::CounterVec,
     pub detections_truncated: IntCounterVec,
     pub active_tracks: IntGaugeVec,
     pub subscribers: IntGaugeVec,
@@ -124,6 +125,13 @@ impl Metrics {
                 ),
                 &["stream"]
             )),
+            detector_gflops_saved: reg!(prometheus::CounterVec::new(
+                Opts::new(
+                    "uavtrack_detector_gflops_saved_total",
+                    "Detector compute an adaptive-resolution stream (soar.policy) did not spend against running every frame at the largest of soar.sizes, in GFLOPs."
+                ),
+                &["stream"]
+            )),
             detections_truncated: reg!(counter(
                 "uavtrack_detections_truncated_total",
                 "Detections beyond server.limits.detections_per_frame, discarded before tracking.",
@@ -201,6 +209,7 @@ impl Metrics {
         self.stream_fps.with_label_values(&[stream]);
         self.queue_depth.with_label_values(&[stream]);
         self.detector_gflops.with_label_values(&[stream]);
+        self.detector_gflops_saved.with_label_values(&[stream]);
         self.detections_truncated.with_label_values(&[stream]);
         self.active_tracks.with_label_values(&[stream]);
         self.subscribers.with_label_values(&[stream]);
@@ -221,6 +230,7 @@ impl Metrics {
         let _ = self.stream_fps.remove_label_values(&[stream]);
         let _ = self.queue_depth.remove_label_values(&[stream]);
         let _ = self.detector_gflops.remove_label_values(&[stream]);
+        let _ = self.detector_gflops_saved.remove_label_values(&[stream]);
         let _ = self.detections_truncated.remove_label_values(&[stream]);
         let _ = self.active_tracks.remove_label_values(&[stream]);
         let _ = self.subscribers.remove_label_values(&[stream]);

@@ -31,6 +31,10 @@ pub struct ModelCard {
     /// Name of the output to decode (default: the model's first output).
     #[serde(default)]
     pub output: Option<String>,
+    /// Name of an output holding the mean magnitude of a coarse feature map (one number per
+    /// image): the SOAR state's `activation` feature. Absent: that feature is 0.
+    #[serde(default)]
+    pub activation_output: Option<String>,
     pub input: InputSpec,
     /// GFLOPs of one inference at `input.native_size` (2 x multiply-accumulates of the conv and
     /// matmul layers, as `training/model_flops.py` counts them); scaled by input area for other

@@ -66,6 +66,8 @@ pub struct OnnxModel {
     /// run from the actual shape (`[1, N, 5+nc]`: YOLOv5 or YOLOX).
     layout: Option<Layout>,
     output_index: usize,
+    /// The card's `activation_output`, when it names one.
+    activation_index: Option<usize>,
     sessions: Pool<Session>,
 }
 
@@ -196,6 +198,15 @@ impl OnnxModel {
                 })?,
             None => 0,
         };
+        let activation_index = match &card.activation_output {
+            Some(name) => Some(outputs.iter().position(|o| o.name() == name).ok_or_else(|| {
+                model_err(
+                    shown,
+                    format!("the card's activation_output `{name}` is not an output of the model"),
+                )
+            })?),
+            None => None,
+        };
         let output = outputs
             .get(output_index)
             .ok_or_else(|| model_err(shown, "the model has no outputs"))?;
@@ -224,6 +235,7 @@ impl OnnxModel {
             native,
             layout,
             output_index,
+            activation_index,
             sessions: Pool::new(session, max, move || build_session(env, &real, &config)),
         })
     }
@@ -241,12 +253,9 @@ impl OnnxModel {
     }
 
     /// Runs the model on a preprocessed `[1, 3, H, W]` tensor and decodes its output
-    /// (candidates in input pixels, before NMS); also returns the wait for a free session.
-    fn infer(
-        &self,
-        tensor: &[f32],
-        params: &DecodeParams,
-    ) -> Result<(Vec<Detection>, Duration), String> {
+    /// (candidates in input pixels, before NMS); also returns the card's activation output
+    /// (its mean) and the wait for a free session.
+    fn infer(&self, tensor: &[f32], params: &DecodeParams) -> Result<Inference, String> {
         let size = params.input;
         let shape = [1usize, 3, size.height as usize, size.width as usize];
         let (decoded, waited) = self.sessions.run(|session| {
@@ -263,10 +272,33 @@ impl OnnxModel {
                 .collect::<Result<_, _>>()
                 .map_err(|_| format!("output shape {out_shape:?} has a negative dimension"))?;
             let layout = layout::resolve(self.layout, &dims, params)?;
-            layout::decode(layout, &dims, data, params)
+            let candidates = layout::decode(layout, &dims, data, params)?;
+            let activation = match self.activation_index {
+                Some(i) => {
+                    let (_, a) = outputs[i]
+                        .try_extract_tensor::<f32>()
+                        .map_err(|e| format!("cannot read the activation output: {e}"))?;
+                    Some(a.iter().sum::<f32>() / a.len().max(1) as f32)
+                }
+                None => None,
+            };
+            Ok::<_, String>((candidates, activation))
         })?;
-        Ok((decoded?, waited))
+        let (candidates, activation) = decoded?;
+        Ok(Inference {
+            candidates,
+            activation,
+            session_wait: waited,
+        })
     }
+}
+
+/// One model run: candidates in input pixels (before NMS), the activation output's mean when the
+/// card names one, and the wait for a free session.
+struct Inference {
+    candidates: Vec<Detection>,
+    activation: Option<f32>,
+    session_wait: Duration,
 }
 
 fn build_session(
@@ -428,7 +460,11 @@ impl Detector for OnnxDetector {
             multi_label: self.multi_label,
             strides: card.strides.clone(),
         };
-        let (candidates, session_wait) = self
+        let Inference {
+            candidates,
+            activation,
+            session_wait,
+        } = self
             .model
             .infer(&self.tensor, &params)
             .map_err(inference_err)?;
@@ -447,6 +483,7 @@ impl Detector for OnnxDetector {
             session_wait,
             gflops: card.gflops_at(self.model.native, size),
             input_size: Some(size),
+            activation,
         })
     }
 }

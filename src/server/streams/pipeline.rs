@@ -85,11 +85,9 @@ pub(super) fn build_pipeline(
     };
     let embedder = track::embedder_for(&spec.tracker, &spec.config.trackers())
         .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
-    let mut pipeline = Pipeline::new(
-        DetectStage::from_config(Box::new(limited), &spec.config),
-        motion,
-        tracker,
-    );
+    let stage = DetectStage::from_config(Box::new(limited), &spec.config)
+        .map_err(|e| ApiError::bad_request(ErrorCode::BadConfig, e.to_string()))?;
+    let mut pipeline = Pipeline::new(stage, motion, tracker);
     if let Some(embedder) = embedder {
         pipeline = pipeline.with_embedder(embedder);
     }

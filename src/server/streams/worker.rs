@@ -93,6 +93,13 @@ pub(super) async fn run_worker(
                 let m = &app.metrics;
                 if let Some(g) = result.gflops {
                     m.detector_gflops.with_label_values(&[&id]).inc_by(g);
+                    if let Some(saved) =
+                        crate::soar::gflops_saved(&stream.spec.config.soar, g, (iw, ih))
+                    {
+                        m.detector_gflops_saved
+                            .with_label_values(&[&id])
+                            .inc_by(saved);
+                    }
                 }
                 m.detector_input_pixels
                     .with_label_values(&[&id, "width"])
