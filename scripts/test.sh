@@ -17,4 +17,4 @@ cargo test --locked
   python3 -m venv .venv-pytest
   .venv-pytest/bin/pip install --quiet --disable-pip-version-check numpy pytest
 }
-.venv-pytest/bin/python -m pytest -q training/test_evaluate.py
+.venv-pytest/bin/python -m pytest -q training/test_evaluate.py training/soar/test_policy.py
