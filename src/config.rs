@@ -11,9 +11,11 @@ use thiserror::Error;
 pub mod server;
 
 use self::server::ServerConfig;
+use crate::appearance::AppearanceConfig;
 use crate::soar::SoarConfig;
 use crate::track::botsort::BotSortConfig;
 use crate::track::bytetrack::ByteTrackConfig;
+use crate::track::deep::DeepConfig;
 use crate::track::mdtc::MdtcConfig;
 use crate::track::oada::OadaConfig;
 use crate::track::ocsort::OcSortConfig;
@@ -32,12 +34,15 @@ pub struct Config {
     pub detector: DetectorConfig,
     pub onnx: OnnxConfig,
     pub soar: SoarConfig,
+    pub appearance: AppearanceConfig,
     pub mdtc: MdtcConfig,
     pub sort: SortConfig,
     pub bytetrack: ByteTrackConfig,
     pub ocsort: OcSortConfig,
     pub botsort: BotSortConfig,
     pub oada: OadaConfig,
+    pub strongsort: DeepConfig,
+    pub deepsort: DeepConfig,
     pub server: ServerConfig,
 }
 
@@ -50,6 +55,8 @@ pub struct TrackerConfigs<'a> {
     pub ocsort: &'a OcSortConfig,
     pub botsort: &'a BotSortConfig,
     pub oada: &'a OadaConfig,
+    pub strongsort: &'a DeepConfig,
+    pub deepsort: &'a DeepConfig,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -159,6 +166,15 @@ pub fn shared_dir() -> std::path::PathBuf {
     std::env::var_os("UAVTRACK_SHARED")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| Path::new("..").join("shared"))
+}
+
+/// Whether `name` can only name a model of the models folders (letters, digits, `-`, `_`): what
+/// a client's stream config may name, never a path of its choosing.
+pub fn is_model_name(name: &str) -> bool {
+    !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_'))
 }
 
 impl OnnxConfig {
@@ -361,12 +377,15 @@ impl Config {
                 message,
             })?;
         section("soar", self.soar.validate())?;
+        section("appearance", self.appearance.validate())?;
         section("mdtc", self.mdtc.validate())?;
         section("sort", self.sort.validate())?;
         section("bytetrack", self.bytetrack.validate())?;
         section("ocsort", self.ocsort.validate())?;
         section("botsort", self.botsort.validate())?;
-        section("oada", self.oada.validate())
+        section("oada", self.oada.validate())?;
+        section("strongsort", self.strongsort.validate())?;
+        section("deepsort", self.deepsort.validate())
     }
 
     /// The trackers' own sections: all that [`crate::track::build`] reads.
@@ -378,6 +397,8 @@ impl Config {
             ocsort: &self.ocsort,
             botsort: &self.botsort,
             oada: &self.oada,
+            strongsort: &self.strongsort,
+            deepsort: &self.deepsort,
         }
     }
 

@@ -194,7 +194,7 @@ fn track_sequence(
     let stage = DetectStage::from_config(detector, config)?.with_stills(frames.info().stills);
     let motion = track::motion_for(tracker_name, &config.trackers())?;
     let mut pipeline = Pipeline::new(stage, motion, tracker);
-    if let Some(embedder) = track::embedder_for(tracker_name, &config.trackers())? {
+    if let Some(embedder) = track::embedder_for(tracker_name, config)? {
         pipeline = pipeline.with_embedder(embedder);
     }
     let bar = progress_bar(frames.info().frames, &seq.name);

@@ -86,7 +86,7 @@ pub fn luma8(r: u8, g: u8, b: u8) -> u8 {
 
 /// ITU-R BT.601 luma, as ffmpeg's and image's grey conversions use.
 #[inline]
-fn luma(r: u8, g: u8, b: u8) -> f32 {
+pub fn luma(r: u8, g: u8, b: u8) -> f32 {
     0.299 * f32::from(r) + 0.587 * f32::from(g) + 0.114 * f32::from(b)
 }
 

@@ -13,8 +13,8 @@ use thiserror::Error;
 
 pub use self::detect::DetectStage;
 pub use self::history::FrameHistory;
-use crate::appearance::Embedder;
-use crate::core::{Frame, FrameMeta, InputSize};
+use crate::appearance::{Embedder, Embedding};
+use crate::core::{Detection, Frame, FrameMeta, InputSize};
 use crate::detect::{DetectError, Detector, DetectorOutput};
 use crate::motion::MotionCompensator;
 use crate::source::StreamFrame;
@@ -144,10 +144,12 @@ impl Pipeline {
             _ => None,
         };
         let embeddings = match (&mut self.embedder, ctx.frame) {
-            (Some(embedder), Some(frame)) => {
-                let boxes: Vec<_> = detected.detections.iter().map(|d| d.bbox).collect();
-                Some(embedder.embed(frame, &boxes))
-            }
+            (Some(embedder), Some(frame)) => Some(embed_above(
+                embedder.as_mut(),
+                frame,
+                &detected.detections,
+                self.tracker.appearance_floor(),
+            )),
             _ => None,
         };
         let ctx = FrameContext {
@@ -172,6 +174,29 @@ impl Pipeline {
     }
 }
 
+/// One vector per detection: the embedder's for those scoring at least `floor`, zero vectors
+/// for the rest.
+fn embed_above(
+    embedder: &mut dyn Embedder,
+    frame: &Frame,
+    detections: &[Detection],
+    floor: f32,
+) -> Vec<Embedding> {
+    let boxes: Vec<_> = detections
+        .iter()
+        .filter(|d| d.score >= floor)
+        .map(|d| d.bbox)
+        .collect();
+    let mut embedded = embedder.embed(frame, &boxes).into_iter();
+    detections
+        .iter()
+        .map(|d| {
+            let e = (d.score >= floor).then(|| embedded.next()).flatten();
+            e.unwrap_or_else(|| vec![0.0; embedder.dim()])
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use std::sync::{Arc, Mutex};
@@ -180,6 +205,33 @@ mod tests {
     use crate::core::{Detection, FrameWindow, Pixels};
     use crate::motion::Affine;
     use crate::track::{TargetResult, TrackerOutput};
+
+    /// Embeds each box as `[x]`, counting the boxes it was given.
+    struct XEmbedder(usize);
+
+    impl Embedder for XEmbedder {
+        fn embed(&mut self, _: &Frame, boxes: &[crate::core::BBox]) -> Vec<Embedding> {
+            self.0 += boxes.len();
+            boxes.iter().map(|b| vec![b.x as f32]).collect()
+        }
+
+        fn dim(&self) -> usize {
+            1
+        }
+    }
+
+    #[test]
+    fn only_detections_at_the_trackers_appearance_floor_are_embedded() {
+        let frame = Frame::new(0, 8, 8, Pixels::Gray8(vec![0; 64])).unwrap();
+        let det = |x: f64, score| {
+            Detection::new(crate::core::BBox::from_xywh(x, 0.0, 2.0, 2.0), score, 0)
+        };
+        let dets = [det(1.0, 0.9), det(2.0, 0.1), det(3.0, 0.5)];
+        let mut e = XEmbedder(0);
+        let v = embed_above(&mut e, &frame, &dets, 0.5);
+        assert_eq!(v, vec![vec![1.0], vec![0.0], vec![3.0]]);
+        assert_eq!(e.0, 2, "the low-score box is never embedded");
+    }
 
     /// The same boxes on every frame (none for `Vec::new()`), of class "drone".
     struct FixedBoxes(Vec<String>, Vec<Detection>);

@@ -59,12 +59,7 @@ impl SoarConfig {
             area = a;
         }
         // Only a name: a client's stream config must not open a file of its choosing.
-        let name_ok = !self.model.is_empty()
-            && self
-                .model
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_'));
-        if !name_ok {
+        if !crate::config::is_model_name(&self.model) {
             return Err((
                 "model",
                 "must be a policy NAME of the models folder (letters, digits, - and _)".into(),

@@ -10,7 +10,7 @@
 
 use super::byte::{AppearanceGate, ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
-use super::kalman::BoxModel;
+use super::kalman::{BoxModel, Nsa};
 use crate::motion::GmcMethod;
 
 byte_config! {
@@ -25,7 +25,7 @@ byte_config! {
     variant(|c| ByteVariant {
         similarity: Similarity::Iou,
         model: BoxModel::Xywh,
-        nsa: false,
+        nsa: Nsa::Off,
         output_unconfirmed: c.output_unconfirmed,
         appearance: c.with_reid.then_some(AppearanceGate {
             proximity_thresh: c.proximity_thresh,

@@ -3,7 +3,7 @@
 
 use super::byte::{ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
-use super::kalman::BoxModel;
+use super::kalman::{BoxModel, Nsa};
 
 byte_config! {
     /// `[bytetrack]` in the config; defaults are the reference's (`track_thresh` 0.5, new tracks
@@ -12,7 +12,7 @@ byte_config! {
     variant(|_c| ByteVariant {
         similarity: Similarity::Iou,
         model: BoxModel::Xyah,
-        nsa: false,
+        nsa: Nsa::Off,
         output_unconfirmed: false,
         appearance: None,
     })

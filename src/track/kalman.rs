@@ -152,6 +152,30 @@ pub enum BoxModel {
     Xywh,
 }
 
+/// NSA Kalman (Du et al., GIAOTracker 2021): the measurement noise of a detection of score `c`
+/// shrinks with `c`. The paper (and GLOA) writes R' = (1 - c) R; StrongSORT's reference code
+/// scales the standard deviations by (1 - c), so R' = (1 - c)^2 R.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Nsa {
+    Off,
+    /// R' = (1 - c) R.
+    Variance,
+    /// R' = (1 - c)^2 R.
+    Std,
+}
+
+impl Nsa {
+    /// The factor on the measurement covariance for a detection of score `score`.
+    pub fn noise_scale(self, score: f32) -> f64 {
+        let keep = (1.0 - f64::from(score)).max(0.0);
+        match self {
+            Nsa::Off => 1.0,
+            Nsa::Variance => keep,
+            Nsa::Std => keep * keep,
+        }
+    }
+}
+
 /// Standard deviation weights of ByteTrack/BoT-SORT: position 1/20, velocity 1/160 of the box
 /// size (`_std_weight_position`, `_std_weight_velocity`).
 pub const STD_WEIGHT_POSITION: f64 = 1.0 / 20.0;
@@ -240,13 +264,11 @@ impl BoxFilter {
         (mean, cov)
     }
 
-    /// Update with box `b`. With `nsa_score = Some(c)` the measurement noise is scaled by
-    /// `1 - c` (NSA Kalman, Du et al., GIAOTracker 2021: R' = (1 - c) R; StrongSORT and GLOA use
-    /// it), so confident detections pull the state harder. False (unchanged) if the innovation
+    /// Update with box `b` of score `score`, the measurement noise scaled as `nsa` says (so
+    /// confident detections pull the state harder). False (unchanged) if the innovation
     /// covariance is not positive definite.
-    pub fn update(&mut self, b: &BBox, nsa_score: Option<f32>) -> bool {
-        let scale = nsa_score.map_or(1.0, |c| (1.0 - c as f64).max(0.0));
-        let (proj_mean, proj_cov) = self.project(scale);
+    pub fn update(&mut self, b: &BBox, nsa: Nsa, score: f32) -> bool {
+        let (proj_mean, proj_cov) = self.project(nsa.noise_scale(score));
         let Some(chol) = proj_cov.cholesky() else {
             return false;
         };
@@ -257,6 +279,18 @@ impl BoxFilter {
         self.mean += gain * innovation;
         self.cov -= gain * proj_cov * gain.transpose();
         true
+    }
+
+    /// Squared Mahalanobis distance of box `b` from the state's projection, over all four
+    /// measured coordinates and without NSA (DeepSORT's `gating_distance`); `+inf` when the
+    /// projected covariance is not positive definite.
+    pub fn gating_distance(&self, b: &BBox) -> f64 {
+        let (mean, cov) = self.project(1.0);
+        let Some(chol) = cov.cholesky() else {
+            return f64::INFINITY;
+        };
+        let d = Self::measure(self.model, b) - mean;
+        d.dot(&chol.solve(&d))
     }
 
     /// Sets the size velocities to 0, as ByteTrack (h velocity) and BoT-SORT (w and h
@@ -394,8 +428,12 @@ mod tests {
         assert!((kf.cov[(3, 3)] - 26.25).abs() < 1e-12);
         assert!((kf.cov[(2, 2)] - (2e-4 + 1e-10)).abs() < 1e-15);
         let mut nsa = kf.clone();
+        let mut nsa_std = kf.clone();
+        let measured = BBox::from_xywh(12.0, 20.0, 20.0, 40.0);
+        // Mahalanobis: only x is off (by 2), against its innovation variance 26.25 + 4.
+        assert!((kf.gating_distance(&measured) - 4.0 / 30.25).abs() < 1e-12);
 
-        assert!(kf.update(&BBox::from_xywh(12.0, 20.0, 20.0, 40.0), None));
+        assert!(kf.update(&measured, Nsa::Off, 0.9));
         let s = 26.25 + 4.0;
         assert!((kf.mean[0] - (20.0 + 2.0 * 26.25 / s)).abs() < 1e-12);
         assert!((kf.mean[4] - 2.0 * 6.25 / s).abs() < 1e-12);
@@ -404,9 +442,12 @@ mod tests {
         let out = kf.bbox();
         assert!((out.x - (kf.mean[0] - 10.0)).abs() < 1e-12 && (out.w - 20.0).abs() < 1e-12);
 
-        // NSA: R scaled by 1 - 0.75, so the gain on x is 26.25 / (26.25 + 1).
-        assert!(nsa.update(&BBox::from_xywh(12.0, 20.0, 20.0, 40.0), Some(0.75)));
+        // NSA: R scaled by 1 - 0.75, so the gain on x is 26.25 / (26.25 + 1); with the
+        // reference code's std scaling by (1 - 0.75)^2, 26.25 / (26.25 + 0.25).
+        assert!(nsa.update(&measured, Nsa::Variance, 0.75));
         assert!((nsa.mean[0] - (20.0 + 2.0 * 26.25 / 27.25)).abs() < 1e-12);
+        assert!(nsa_std.update(&measured, Nsa::Std, 0.75));
+        assert!((nsa_std.mean[0] - (20.0 + 2.0 * 26.25 / 26.5)).abs() < 1e-12);
     }
 
     /// BoT-SORT's xywh filter on tlwh (10, 20, 20, 40): x noise scales with w = 20, y with h.
@@ -428,7 +469,7 @@ mod tests {
         assert!((kf.cov[(0, 0)] - 6.5625).abs() < 1e-12);
         assert!((kf.cov[(4, 4)] - 1.578125).abs() < 1e-12);
         assert!((kf.cov[(1, 1)] - (16.0 + 6.25 + 4.0)).abs() < 1e-12);
-        kf.update(&BBox::from_xywh(12.0, 20.0, 20.0, 40.0), None);
+        kf.update(&BBox::from_xywh(12.0, 20.0, 20.0, 40.0), Nsa::Off, 0.9);
         let s = 6.5625 + 1.0;
         assert!((kf.mean[0] - (20.0 + 2.0 * 6.5625 / s)).abs() < 1e-12);
         assert!((kf.mean[4] - 2.0 * 1.5625 / s).abs() < 1e-12);

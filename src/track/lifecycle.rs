@@ -9,6 +9,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::appearance::Embedding;
 use crate::core::{BBox, ClassId, Detection};
 
 /// Where a track is in its life.
@@ -96,6 +97,30 @@ pub fn usable(detections: &[Detection]) -> std::borrow::Cow<'_, [Detection]> {
     } else {
         std::borrow::Cow::Owned(detections.iter().copied().filter(ok).collect())
     }
+}
+
+/// [`usable`] for a tracker that reads the detections' embeddings too: the usable detections
+/// and their embeddings, still in the same order (one per detection).
+pub fn usable_with_embeddings<'a>(
+    detections: &'a [Detection],
+    embeddings: Option<&'a [Embedding]>,
+) -> (
+    std::borrow::Cow<'a, [Detection]>,
+    Option<std::borrow::Cow<'a, [Embedding]>>,
+) {
+    let dets = usable(detections);
+    let emb = match (&dets, embeddings) {
+        (std::borrow::Cow::Owned(_), Some(e)) => Some(std::borrow::Cow::Owned(
+            detections
+                .iter()
+                .zip(e)
+                .filter(|(d, _)| d.bbox.is_valid() && d.score.is_finite())
+                .map(|(_, e)| e.clone())
+                .collect(),
+        )),
+        (_, e) => e.map(std::borrow::Cow::Borrowed),
+    };
+    (dets, emb)
 }
 
 /// Hands out track ids of one stream: 1, 2, 3, ...
@@ -187,6 +212,24 @@ impl TrackMeta {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unusable_detections_take_their_embeddings_with_them() {
+        let good = |x| Detection::new(BBox::from_xywh(x, 0.0, 2.0, 2.0), 0.9, 0);
+        let dets = [
+            good(0.0),
+            Detection::new(BBox::from_xywh(f64::NAN, 0.0, 2.0, 2.0), 0.9, 0),
+            good(5.0),
+        ];
+        let emb = vec![vec![1.0], vec![2.0], vec![3.0]];
+        let (d, e) = usable_with_embeddings(&dets, Some(&emb));
+        assert_eq!(d.len(), 2);
+        assert_eq!(e.unwrap().into_owned(), vec![vec![1.0], vec![3.0]]);
+        let (d, e) = usable_with_embeddings(&dets[..1], Some(&emb[..1]));
+        assert!(matches!(d, std::borrow::Cow::Borrowed(_)));
+        assert!(matches!(e, Some(std::borrow::Cow::Borrowed(_))));
+        assert!(usable_with_embeddings(&dets, None).1.is_none());
+    }
 
     #[test]
     fn ids_start_at_one_and_counters_follow_the_frames() {

@@ -1,7 +1,8 @@
 //! Trackers: one trait for single-target (MDTC) and multi-object trackers, and the registry that
 //! builds them by name. Shared pieces live beside the algorithms, each in one place: Kalman
 //! filters (`kalman`), assignment (`assign`), association costs (`cost`), the track
-//! lifecycle (`lifecycle`); the BYTE association shared by ByteTrack, BoT-SORT and OADA (`byte`).
+//! lifecycle (`lifecycle`); the BYTE association shared by ByteTrack, BoT-SORT and OADA (`byte`)
+//! and the DeepSORT association shared by DeepSORT and StrongSORT (`deep`).
 
 pub mod assign;
 pub mod best_detection;
@@ -9,12 +10,15 @@ pub mod botsort;
 pub mod byte;
 pub mod bytetrack;
 pub mod cost;
+pub mod deep;
+pub mod deepsort;
 pub mod kalman;
 pub mod lifecycle;
 pub mod mdtc;
 pub mod oada;
 pub mod ocsort;
 pub mod sort;
+pub mod strongsort;
 
 pub use lifecycle::{EndReason, EndedTrack, MultiOutput, Track, TrackState};
 
@@ -127,6 +131,13 @@ pub trait Tracker: Send {
 
     /// Whether the tracker reads pixels (then `FrameContext::frame` must be present).
     fn needs_pixels(&self) -> bool;
+
+    /// The lowest detection score the tracker compares by appearance: the pipeline embeds only
+    /// detections at or above it (the rest get zero vectors, "no likeness known"), so a frame
+    /// of low-score candidates costs no network runs.
+    fn appearance_floor(&self) -> f32 {
+        0.0
+    }
 }
 
 #[derive(Debug, Error)]
@@ -240,6 +251,22 @@ pub const REGISTRY: &[TrackerEntry] = &[
         motion: no_motion,
         appearance: no_appearance,
     },
+    TrackerEntry {
+        name: "strongsort",
+        single_target: false,
+        needs_pixels: true,
+        build: |c, _, _| Ok(Box::new(strongsort::new(c.strongsort))),
+        motion: |c| c.strongsort.gmc_method,
+        appearance: |_| true,
+    },
+    TrackerEntry {
+        name: "deepsort",
+        single_target: false,
+        needs_pixels: true,
+        build: |c, _, _| Ok(Box::new(deepsort::new(c.deepsort))),
+        motion: |c| c.deepsort.gmc_method,
+        appearance: |_| true,
+    },
 ];
 
 /// The registry entry of `name`, or the error that lists the known ones.
@@ -298,14 +325,18 @@ pub fn motion_for(
     Ok(crate::motion::build((entry(name)?.motion)(config)))
 }
 
-/// The embedder the pipeline runs for the tracker `name` (per its config), if it uses appearance.
+/// The embedder the pipeline runs for the tracker `name` (`appearance.embedder`), if the
+/// tracker uses appearance with its config.
 pub fn embedder_for(
     name: &str,
-    config: &TrackerConfigs<'_>,
+    config: &crate::config::Config,
 ) -> Result<Option<Box<dyn crate::appearance::Embedder>>, TrackerError> {
-    Ok((entry(name)?.appearance)(config).then(|| {
-        Box::new(crate::appearance::GreyPatch::default()) as Box<dyn crate::appearance::Embedder>
-    }))
+    if !(entry(name)?.appearance)(&config.trackers()) {
+        return Ok(None);
+    }
+    crate::appearance::build(&config.appearance.embedder, &config.onnx)
+        .map(Some)
+        .map_err(TrackerError::Config)
 }
 
 /// Every tracker name, in registry order.

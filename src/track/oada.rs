@@ -9,7 +9,7 @@
 
 use super::byte::{ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
-use super::kalman::BoxModel;
+use super::kalman::{BoxModel, Nsa};
 
 byte_config! {
     /// `[oada]` in the config.
@@ -20,7 +20,7 @@ byte_config! {
     variant(|c| ByteVariant {
         similarity: c.asso_func,
         model: BoxModel::Xyah,
-        nsa: c.nsa,
+        nsa: if c.nsa { Nsa::Variance } else { Nsa::Off },
         output_unconfirmed: false,
         appearance: None,
     })
@@ -46,7 +46,7 @@ mod tests {
     #[test]
     fn defaults_use_diou_and_nsa() {
         let p = Config::defaults().oada.params(None);
-        assert_eq!((p.similarity, p.nsa), (Similarity::Diou, true));
+        assert_eq!((p.similarity, p.nsa), (Similarity::Diou, Nsa::Variance));
     }
 
     #[test]

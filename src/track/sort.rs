@@ -424,11 +424,16 @@ pub(crate) mod tests {
         for entry in crate::track::REGISTRY.iter().filter(|e| !e.single_target) {
             let name = entry.name;
             let mut t = crate::track::build(name, &config.trackers(), &["x".into()]).unwrap();
-            for _ in 0..3 {
+            // Three frames: enough for every tracker to confirm the one usable detection
+            // (DeepSORT and StrongSORT report from their `n_init`-th match).
+            for f in 0..3 {
                 let TrackerOutput::Multi(out) = t.update(&ctx, &bad) else {
                     panic!("multi-object output")
                 };
-                assert_eq!(out.tracks.len(), 1, "{name}");
+                assert!(out.tracks.len() <= 1, "{name}");
+                if f == 2 {
+                    assert_eq!(out.tracks.len(), 1, "{name}");
+                }
             }
         }
     }

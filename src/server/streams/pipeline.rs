@@ -83,7 +83,7 @@ pub(super) fn build_pipeline(
             .detections_truncated
             .with_label_values(&[spec.id.as_str()]),
     };
-    let embedder = track::embedder_for(&spec.tracker, &spec.config.trackers())
+    let embedder = track::embedder_for(&spec.tracker, &spec.config)
         .map_err(|e| ApiError::bad_request(ErrorCode::BadTracker, e.to_string()))?;
     let stage = DetectStage::from_config(Box::new(limited), &spec.config)
         .map_err(|e| ApiError::bad_request(ErrorCode::BadConfig, e.to_string()))?;

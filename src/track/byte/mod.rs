@@ -25,12 +25,12 @@ pub(crate) use self::params::byte_config;
 pub use self::params::{AppearanceGate, ByteParams, ByteVariant, buffer_size, validate};
 use super::assign;
 use super::cost::{self, Matrix, Similarity};
-use super::kalman::BoxFilter;
+use super::kalman::{BoxFilter, Nsa};
 use super::lifecycle::{
-    EndReason, EndedTrack, IdAllocator, MultiOutput, TrackMeta, TrackState, usable,
+    EndReason, EndedTrack, IdAllocator, MultiOutput, TrackMeta, TrackState, usable_with_embeddings,
 };
 use super::{FrameContext, Tracker, TrackerOutput};
-use crate::appearance::{Embedding, cosine, l2_normalise};
+use crate::appearance::{Embedding, cosine, ema_update};
 use crate::core::{BBox, Detection};
 
 /// Weight of a track's feature so far when a matched detection's is folded in (BoT-SORT's
@@ -65,8 +65,8 @@ impl STrack {
         self.meta.age - self.meta.time_since_update
     }
 
-    fn update(&mut self, det: &Detection, nsa: bool) {
-        self.kf.update(&det.bbox, nsa.then_some(det.score));
+    fn update(&mut self, det: &Detection, nsa: Nsa) {
+        self.kf.update(&det.bbox, nsa, det.score);
         self.meta.hit(det);
         self.phase = Phase::Tracked;
         self.activated = true;
@@ -74,18 +74,9 @@ impl STrack {
 
     /// `update_features`: folds a matched detection's appearance into the track's.
     fn update_feature(&mut self, embedding: Option<&Embedding>) {
-        let Some(e) = embedding else { return };
-        let mut f = match self.feature.take() {
-            Some(mut f) if f.len() == e.len() => {
-                f.iter_mut()
-                    .zip(e)
-                    .for_each(|(a, &b)| *a = FEATURE_EMA * *a + (1.0 - FEATURE_EMA) * b);
-                f
-            }
-            _ => e.clone(),
-        };
-        l2_normalise(&mut f);
-        self.feature = Some(f);
+        if let Some(e) = embedding {
+            ema_update(&mut self.feature, e, FEATURE_EMA);
+        }
     }
 
     fn lifecycle_state(&self) -> TrackState {
@@ -441,11 +432,21 @@ impl ByteTracker {
 
 impl Tracker for ByteTracker {
     fn update(&mut self, ctx: &FrameContext<'_>, detections: &[Detection]) -> TrackerOutput {
-        TrackerOutput::Multi(self.step(ctx, &usable(detections)))
+        let (detections, embeddings) = usable_with_embeddings(detections, ctx.embeddings);
+        let ctx = FrameContext {
+            embeddings: embeddings.as_deref(),
+            ..*ctx
+        };
+        TrackerOutput::Multi(self.step(&ctx, &detections))
     }
 
     fn needs_pixels(&self) -> bool {
         false
+    }
+
+    /// Appearance enters the high-score stages only.
+    fn appearance_floor(&self) -> f32 {
+        self.params.track_high_thresh
     }
 }
 

@@ -2,7 +2,7 @@
 //! it (ByteTrack, BoT-SORT, OADA): one macro declares their ten shared keys.
 
 use crate::track::cost::Similarity;
-use crate::track::kalman::BoxModel;
+use crate::track::kalman::{BoxModel, Nsa};
 use crate::track::unit;
 
 /// Everything that distinguishes ByteTrack, BoT-SORT and OADA within BYTE association.
@@ -21,8 +21,8 @@ pub struct ByteParams {
     /// Overlap measure of every association stage (IoU; OADA uses DIoU).
     pub similarity: Similarity,
     pub model: BoxModel,
-    /// NSA Kalman: measurement noise scaled by `1 - score`.
-    pub nsa: bool,
+    /// NSA Kalman (OADA: the paper's `1 - score` on the measurement noise).
+    pub nsa: Nsa,
     /// Report unconfirmed tracks too (BoT-SORT's reference returns all tracked tracks).
     pub output_unconfirmed: bool,
     /// Appearance in the high-score and unconfirmed associations (BoT-SORT's `with_reid`).
@@ -43,7 +43,7 @@ pub struct AppearanceGate {
 pub struct ByteVariant {
     pub similarity: Similarity,
     pub model: BoxModel,
-    pub nsa: bool,
+    pub nsa: Nsa,
     pub output_unconfirmed: bool,
     pub appearance: Option<AppearanceGate>,
 }
