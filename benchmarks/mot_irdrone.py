@@ -6,7 +6,7 @@ IR_BIRD_027, _031, _038). Ground truth = every labelled object (all classes) wit
 written as MOTChallenge gt; detections = `uavtrack detect --detector DETECTOR` once, replayed
 into each tracker at its defaults; scores = `uavtrack eval mot --preset plain`.
 
-    python3 benchmarks/mot_irdrone.py [--detector uavdet_ir] [--shared ../shared] [--out DIR]
+    python3 benchmarks/mot_irdrone.py [--detector uavdet_ir] [--shared ../shared] [--out DIR] [--trackers A,B]
 """
 import argparse
 import json
@@ -17,17 +17,20 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release" / "uavtrack"
-TRACKERS = ["sort", "bytetrack", "ocsort", "botsort", "oada"]
+TRACKERS = ["sort", "bytetrack", "ocsort", "botsort", "oada", "strongsort", "deepsort"]
 # The reference defaults expect pedestrian-detector scores (0.5-1.0); our detector's operating
 # point is 0.25 (its card), so each tracker also runs with its thresholds moved there.
 AT_025 = {
     "sort": ["sort.det_thresh=0.25"],
     "ocsort": ["ocsort.det_thresh=0.25"],
+    "strongsort": ["strongsort.min_conf=0.25"],
+    "deepsort": ["deepsort.min_conf=0.25"],
     **{t: [f"{t}.track_high_thresh=0.25", f"{t}.new_track_thresh=0.3"]
        for t in ["bytetrack", "botsort", "oada"]},
 }
 GMC_ECC = 'botsort.gmc_method="ecc"'
 REID = "botsort.with_reid=true"
+EMBEDDER = 'appearance.embedder="uavemb_ir"'
 METRICS = ["MOTA", "IDF1", "HOTA", "IDSW", "FP", "FN"]
 
 
@@ -58,6 +61,8 @@ def main():
     ap.add_argument("--shared", default=os.environ.get("UAVTRACK_SHARED", str(ROOT.parent / "shared")))
     ap.add_argument("--detector", default="uavdet_ir")
     ap.add_argument("--out", default=str(ROOT / "out" / "mot-irdrone"))
+    ap.add_argument("--trackers", default=",".join(TRACKERS),
+                    help="comma-separated: only these trackers' rows")
     a = ap.parse_args()
     val = Path(a.shared) / "data" / "ir-drone" / "val"
     out = Path(a.out)
@@ -77,7 +82,18 @@ def main():
     # embedder), at both operating points.
     for extra in ([GMC_ECC], [REID], [GMC_ECC, REID]):
         runs += [("botsort", extra), ("botsort", AT_025["botsort"] + extra)]
+    # StrongSORT without its ECC, and DeepSORT with it: the compensation measured both ways.
+    runs += [("strongsort", AT_025["strongsort"] + ['strongsort.gmc_method="none"']),
+             ("deepsort", AT_025["deepsort"] + ['deepsort.gmc_method="ecc"'])]
+    # Appearance: OADA with GLOA's Re-ID stage, and every appearance tracker with our thermal
+    # embedder instead of the grey patch.
+    runs += [("oada", ["oada.with_reid=true"]), ("oada", ["oada.with_reid=true", EMBEDDER]),
+             ("botsort", [REID, EMBEDDER]), ("botsort", AT_025["botsort"] + [REID, EMBEDDER]),
+             ("strongsort", AT_025["strongsort"] + [EMBEDDER]),
+             ("deepsort", AT_025["deepsort"] + [EMBEDDER])]
     for i, (t, sets) in enumerate(runs):
+        if t not in a.trackers.split(","):
+            continue
         pred = out / f"{t}-{i}"
         cmd = [BIN, "track", "--input", *videos, "--tracker", t, "--detector", f"replay:{dets}",
                "--out", pred]

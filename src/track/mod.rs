@@ -249,7 +249,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         needs_pixels: false,
         build: |c, _, s| Ok(Box::new(oada::new(c.oada, s.frame_rate))),
         motion: no_motion,
-        appearance: no_appearance,
+        appearance: |c| c.oada.with_reid,
     },
     TrackerEntry {
         name: "strongsort",

@@ -2,12 +2,14 @@
 //! BYTE (see [`super::byte`]), with Distance-IoU (Zheng et al., AAAI 2020) instead of IoU in
 //! every stage, so near-miss boxes of small, fast targets still associate by centre distance,
 //! and the NSA Kalman filter (measurement noise scaled by `1 - score`, Du et al., GIAOTracker).
-//! The appearance part of GLOA's high-score stage comes later with the appearance models.
+//! GLOA's high-score stage compares appearance too (`with_reid`): the pipeline's embedder, fused
+//! with the DIoU distance as BoT-SORT fuses it with IoU ([`super::byte::AppearanceGate`]; GLOA
+//! does not say how it combines the two).
 //!
 //! GLOA publishes no reference code or thresholds that we could check, so the thresholds default
 //! to ByteTrack's (and are documented as such in `config/default.toml`).
 
-use super::byte::{ByteTracker, ByteVariant, byte_config};
+use super::byte::{AppearanceGate, ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
 use super::kalman::{BoxModel, Nsa};
 
@@ -16,13 +18,19 @@ byte_config! {
     pub struct OadaConfig {
         pub asso_func: Similarity,
         pub nsa: bool,
+        pub with_reid: bool,
+        pub proximity_thresh: f64,
+        pub appearance_thresh: f64,
     }
     variant(|c| ByteVariant {
         similarity: c.asso_func,
         model: BoxModel::Xyah,
         nsa: if c.nsa { Nsa::Variance } else { Nsa::Off },
         output_unconfirmed: false,
-        appearance: None,
+        appearance: c.with_reid.then_some(AppearanceGate {
+            proximity_thresh: c.proximity_thresh,
+            appearance_thresh: c.appearance_thresh,
+        }),
     })
 }
 
@@ -47,6 +55,12 @@ mod tests {
     fn defaults_use_diou_and_nsa() {
         let p = Config::defaults().oada.params(None);
         assert_eq!((p.similarity, p.nsa), (Similarity::Diou, Nsa::Variance));
+        assert!(p.appearance.is_none());
+        let c = Config::load(None, &["oada.with_reid=true".into()]).unwrap();
+        let gate = c.oada.params(None).appearance.expect("appearance on");
+        assert_eq!((gate.proximity_thresh, gate.appearance_thresh), (0.5, 0.25));
+        let embedder = crate::track::embedder_for("oada", &c).unwrap();
+        assert_eq!(embedder.map(|e| e.dim()), Some(256), "the grey patch by default");
     }
 
     #[test]
