@@ -3,13 +3,15 @@
 
 1. Synthetic: a real train frame warped by a random Euclidean transform (rotation <= 1 degree,
    shift <= 12 px; cv2.warpAffine, plus Gaussian noise sigma 2) is aligned to the original by
-   `uavtrack gmc --method ecc` and by OpenCV's findTransformECC with StrongSORT's settings
-   (Euclidean, scale 0.1 with INTER_LINEAR, 100 iterations, eps 1e-5, gaussFiltSize 1). Error =
-   mean distance of the four frame corners mapped by the estimate and by the truth (px).
+   `uavtrack gmc --method METHOD` and by OpenCV as the reference tracker calls it: for `ecc`
+   findTransformECC with StrongSORT's settings (Euclidean, scale 0.1 with INTER_LINEAR, 100
+   iterations, eps 1e-5, gaussFiltSize 1); for `sparseOptFlow` BoT-SORT's goodFeaturesToTrack +
+   calcOpticalFlowPyrLK + estimateAffinePartial2D at downscale 2. Error = mean distance of the
+   four frame corners mapped by the estimate and by the truth (px).
 2. Real consecutive frames (the camera pans and tilts in many videos): the two estimates of the
    same pair are compared (mean corner distance between them), and each one's time.
 
-    training/.venv/bin/python benchmarks/gmc_parity.py [--pairs 40] [--seed 0] [--json FILE]
+    training/.venv/bin/python benchmarks/gmc_parity.py [--method ecc|sparseOptFlow] [--pairs 40] [--seed 0] [--json FILE]
 
 Needs opencv-python-headless and numpy (training/requirements.txt); reads ../shared/data/ir-drone/train.
 """
@@ -47,8 +49,36 @@ def opencv_ecc(prev, curr, scale=0.1):
     return warp.astype(np.float64), ms
 
 
+def opencv_sparse(prev, curr, downscale=2):
+    """BoT-SORT's sparseOptFlow (`tracker/gmc.py`): downscale 2, goodFeaturesToTrack, pyramidal
+    LK, estimateAffinePartial2D with RANSAC; the translation scaled back by the downscale."""
+    h, w = prev.shape
+    a = cv2.resize(prev, (w // downscale, h // downscale))
+    b = cv2.resize(curr, (w // downscale, h // downscale))
+    t = time.perf_counter()
+    kp = cv2.goodFeaturesToTrack(a, mask=None, maxCorners=1000, qualityLevel=0.01, minDistance=1,
+                                 blockSize=3, useHarrisDetector=False, k=0.04)
+    if kp is None or len(kp) <= 4:
+        return None, (time.perf_counter() - t) * 1e3
+    nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, kp, None)
+    good = st.ravel() == 1
+    if good.sum() <= 4:
+        return None, (time.perf_counter() - t) * 1e3
+    m, _ = cv2.estimateAffinePartial2D(kp[good], nxt[good], method=cv2.RANSAC)
+    ms = (time.perf_counter() - t) * 1e3
+    if m is None:
+        return None, ms
+    m[0, 2] *= downscale
+    m[1, 2] *= downscale
+    return m.astype(np.float64), ms
+
+
+OPENCV = {"ecc": opencv_ecc, "sparseOptFlow": opencv_sparse}
+METHOD = "ecc"
+
+
 def ours(prev_png, curr_png):
-    out = subprocess.run([BIN, "gmc", "--method", "ecc", "--json", prev_png, curr_png],
+    out = subprocess.run([BIN, "gmc", "--method", METHOD, "--json", prev_png, curr_png],
                          check=True, capture_output=True, text=True).stdout
     r = json.loads(out)
     return (None if r["warp"] is None else np.array(r["warp"], dtype=np.float64)), r["ms"], r["rejected"]
@@ -84,7 +114,11 @@ def main():
     ap.add_argument("--pairs", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--method", choices=sorted(OPENCV), default="ecc")
     a = ap.parse_args()
+    global METHOD
+    METHOD = a.method
+    opencv = OPENCV[a.method]
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
     rng = np.random.default_rng(a.seed)
     videos = sorted((Path(a.shared) / "data" / "ir-drone" / "train").glob("*.mp4"))
@@ -119,7 +153,7 @@ def main():
                 syn["ours_failed"] += 1
             else:
                 syn["ours"].append(corner_error(m, truth, w, h))
-            m, ms = opencv_ecc(f0, warped)
+            m, ms = opencv(f0, warped)
             syn["opencv_ms"].append(ms)
             if m is None:
                 syn["opencv_failed"] += 1
@@ -128,7 +162,7 @@ def main():
             # 2. the real consecutive pair
             mo, ms, _ = ours(p0, p1)
             real["ours_ms"].append(ms)
-            mc, ms = opencv_ecc(f0, f1)
+            mc, ms = opencv(f0, f1)
             real["opencv_ms"].append(ms)
             real["ours_failed"] += mo is None
             real["opencv_failed"] += mc is None
@@ -144,6 +178,7 @@ def main():
         "real_failed": {"ours": real["ours_failed"], "opencv": real["opencv_failed"]},
         "real_ms": {"ours": summary(real["ours_ms"]), "opencv": summary(real["opencv_ms"])},
         "pairs": a.pairs,
+        "method": a.method,
     }
     print(json.dumps(result, indent=1))
     if a.json:

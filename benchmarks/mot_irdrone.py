@@ -29,6 +29,7 @@ AT_025 = {
        for t in ["bytetrack", "botsort", "oada"]},
 }
 GMC_ECC = 'botsort.gmc_method="ecc"'
+GMC_NONE = 'botsort.gmc_method="none"'
 REID = "botsort.with_reid=true"
 EMBEDDER = 'appearance.embedder="uavemb_ir"'
 METRICS = ["MOTA", "IDF1", "HOTA", "IDSW", "FP", "FN"]
@@ -78,9 +79,9 @@ def main():
     print("| tracker | settings | " + " | ".join(METRICS) + " | tracker us/frame |")
     print("|---" * (len(METRICS) + 3) + "|")
     runs = [(t, []) for t in TRACKERS] + [(t, AT_025[t]) for t in TRACKERS]
-    # BoT-SORT with camera-motion compensation (ECC) and with appearance (the grey-patch
-    # embedder), at both operating points.
-    for extra in ([GMC_ECC], [REID], [GMC_ECC, REID]):
+    # BoT-SORT without its camera-motion compensation (sparseOptFlow by default), with ECC
+    # instead, and with appearance (the grey-patch embedder), at both operating points.
+    for extra in ([GMC_NONE], [GMC_ECC], [REID], [GMC_NONE, REID]):
         runs += [("botsort", extra), ("botsort", AT_025["botsort"] + extra)]
     # StrongSORT without its ECC, and DeepSORT with it: the compensation measured both ways.
     runs += [("strongsort", AT_025["strongsort"] + ['strongsort.gmc_method="none"']),

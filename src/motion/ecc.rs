@@ -7,6 +7,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::small::{Small, to_full_resolution};
 use super::{Affine, MotionCompensator};
 use crate::core::{Detection, Frame};
 
@@ -48,87 +49,6 @@ pub enum Rejection {
     /// A warp no camera makes between consecutive frames (a quarter of the frame or more than
     /// ~6 degrees): ECC locked onto something else.
     Implausible,
-}
-
-/// A downscaled grey frame.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Small {
-    pub width: usize,
-    pub height: usize,
-    pub data: Vec<f32>,
-    /// Full-resolution pixels per small pixel.
-    pub block: usize,
-}
-
-impl Small {
-    /// Block-averages `frame`'s grey values.
-    pub fn of(frame: &Frame, params: &EccParams) -> Small {
-        let (w, h) = (frame.width() as usize, frame.height() as usize);
-        let wanted = (1.0 / params.scale).round().max(1.0) as usize;
-        let fits = (w.min(h) / params.min_side.max(1) as usize).max(1);
-        let block = wanted.min(fits);
-        let (sw, sh) = (w / block, h / block);
-        let gray = frame.gray();
-        let mut data = vec![0f32; sw * sh];
-        for sy in 0..sh {
-            for y in sy * block..(sy + 1) * block {
-                for sx in 0..sw {
-                    let mut sum = 0f32;
-                    for x in sx * block..(sx + 1) * block {
-                        sum += gray.get(x as u32, y as u32);
-                    }
-                    data[sy * sw + sx] += sum;
-                }
-            }
-        }
-        let n = (block * block) as f32;
-        data.iter_mut().for_each(|v| *v /= n);
-        Small {
-            width: sw,
-            height: sh,
-            data,
-            block,
-        }
-    }
-
-    fn at(&self, x: usize, y: usize) -> f32 {
-        self.data[y * self.width + x]
-    }
-
-    /// Bilinear sample; `None` outside the image.
-    fn sample(&self, x: f64, y: f64) -> Option<f64> {
-        if x < 0.0 || y < 0.0 || x > (self.width - 1) as f64 || y > (self.height - 1) as f64 {
-            return None;
-        }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
-        let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-        let top = self.at(x0, y0) as f64 * (1.0 - fx) + self.at(x1, y0) as f64 * fx;
-        let bottom = self.at(x0, y1) as f64 * (1.0 - fx) + self.at(x1, y1) as f64 * fx;
-        Some(top * (1.0 - fy) + bottom * fy)
-    }
-
-    /// Central-difference gradients (OpenCV's ECC filters with [-0.5, 0, 0.5]).
-    fn gradients(&self) -> (Small, Small) {
-        let (w, h) = (self.width, self.height);
-        let mut gx = vec![0f32; w * h];
-        let mut gy = vec![0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
-                let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
-                gx[y * w + x] = (self.at(xr, y) - self.at(xl, y)) / (xr - xl).max(1) as f32;
-                gy[y * w + x] = (self.at(x, yd) - self.at(x, yu)) / (yd - yu).max(1) as f32;
-            }
-        }
-        let like = |data| Small {
-            width: w,
-            height: h,
-            data,
-            block: self.block,
-        };
-        (like(gx), like(gy))
-    }
 }
 
 /// A Euclidean warp in small-image pixels: rotation `theta`, translation `(tx, ty)`, mapping a
@@ -260,19 +180,6 @@ pub fn align(template: &Small, input: &Small, params: &EccParams) -> Result<Alig
     })
 }
 
-/// A small-image warp in full-resolution pixels. Small pixel `i` averages full pixels
-/// `k i .. k i + k - 1`, so full `x = k xs + o` with `o = (k - 1) / 2`, and
-/// `x' = R x + k t + (I - R) o`.
-pub fn to_full_resolution(warp: &Affine, block: usize) -> Affine {
-    let k = block as f64;
-    let o = (k - 1.0) / 2.0;
-    let [[a, b, tx], [c, d, ty]] = *warp;
-    [
-        [a, b, k * tx + (1.0 - a) * o - b * o],
-        [c, d, k * ty - c * o + (1.0 - d) * o],
-    ]
-}
-
 /// ECC between consecutive frames of one stream.
 #[derive(Debug, Clone, Default)]
 pub struct Ecc {
@@ -313,7 +220,7 @@ impl MotionCompensator for Ecc {
             self.reset();
             return None;
         };
-        let current = Small::of(frame, &self.params);
+        let current = Small::of(frame, self.params.scale, self.params.min_side);
         let result = match self.previous.take() {
             Some(prev) if (prev.width, prev.height) == (current.width, current.height) => {
                 align(&prev, &current, &self.params)
@@ -341,44 +248,9 @@ impl MotionCompensator for Ecc {
 
 #[cfg(test)]
 mod tests {
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-
     use super::*;
     use crate::core::Pixels;
-
-    /// A smooth random scene (sum of blobs), sampled through `warp` (full-res points of the
-    /// returned frame map to the scene by its inverse): a camera that moved by `warp`.
-    fn scene_frame(seed: u64, w: u32, h: u32, shift: (f64, f64), theta: f64) -> Frame {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let blobs: Vec<(f64, f64, f64, f64)> = (0..40)
-            .map(|_| {
-                (
-                    rng.random_range(-50.0..w as f64 + 50.0),
-                    rng.random_range(-50.0..h as f64 + 50.0),
-                    rng.random_range(6.0..30.0),
-                    rng.random_range(-60.0..60.0),
-                )
-            })
-            .collect();
-        let (s, c) = theta.sin_cos();
-        let mut px = Vec::with_capacity((w * h) as usize);
-        for y in 0..h {
-            for x in 0..w {
-                // This frame's pixel (x, y) shows the scene point W^-1 (x, y).
-                let (dx, dy) = (x as f64 - shift.0, y as f64 - shift.1);
-                let (sx, sy) = (c * dx + s * dy, -s * dx + c * dy);
-                let v: f64 = blobs
-                    .iter()
-                    .map(|&(bx, by, r, a)| {
-                        a * (-((sx - bx).powi(2) + (sy - by).powi(2)) / (2.0 * r * r)).exp()
-                    })
-                    .sum();
-                px.push((128.0 + v).clamp(0.0, 255.0) as u8);
-            }
-        }
-        Frame::new(0, w, h, Pixels::Gray8(px)).unwrap()
-    }
+    use crate::motion::test_scenes::scene_frame;
 
     #[test]
     fn recovers_a_known_translation_and_rotation_at_full_resolution() {
@@ -424,15 +296,5 @@ mod tests {
         // A frame of another size starts afresh.
         ecc.estimate(Some(&scene_frame(1, 320, 256, (0.0, 0.0), 0.0)), &[]);
         assert_eq!(ecc.rejection(), Some(Rejection::NoPrevious));
-    }
-
-    #[test]
-    fn the_block_offset_maps_small_pixels_to_full_ones() {
-        // Identity stays identity at any block size.
-        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-        assert_eq!(to_full_resolution(&id, 10), id);
-        // A small-pixel shift is `block` full pixels.
-        let m = to_full_resolution(&[[1.0, 0.0, 1.5], [0.0, 1.0, -2.0]], 4);
-        assert_eq!((m[0][2], m[1][2]), (6.0, -8.0));
     }
 }

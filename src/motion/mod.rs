@@ -2,9 +2,11 @@
 //! StrongSORT's ECC, a global translation for thermal pan/tilt units). The pipeline runs the
 //! stream's estimator once per frame and hands its result to the tracker in
 //! [`crate::track::FrameContext::camera_motion`]; trackers never call it themselves. Only
-//! `none` and `ecc` exist so far.
+//! `none`, `ecc` and `sparseOptFlow` exist so far.
 
 pub mod ecc;
+pub mod small;
+pub mod sparse_flow;
 
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +44,11 @@ pub enum GmcMethod {
     None,
     /// ECC, Euclidean, on frames downscaled 10x (StrongSORT's choice), [`ecc::Ecc`].
     Ecc,
+    /// Corners + pyramidal Lucas-Kanade + RANSAC similarity (BoT-SORT's default),
+    /// [`sparse_flow::SparseFlow`].
+    #[serde(rename = "sparseOptFlow")]
+    #[value(name = "sparseOptFlow")]
+    SparseOptFlow,
 }
 
 /// The identity: a static camera.
@@ -65,5 +72,50 @@ pub fn build(method: GmcMethod) -> Box<dyn MotionCompensator> {
     match method {
         GmcMethod::None => Box::new(NoMotion),
         GmcMethod::Ecc => Box::new(ecc::Ecc::new(ecc::EccParams::default())),
+        GmcMethod::SparseOptFlow => Box::new(sparse_flow::SparseFlow::new(
+            sparse_flow::SparseFlowParams::default(),
+        )),
+    }
+}
+
+/// Synthetic camera motions for the estimators' tests.
+#[cfg(test)]
+pub(crate) mod test_scenes {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use crate::core::{Frame, Pixels};
+
+    /// A smooth random scene (sum of blobs), sampled through `warp` (full-res points of the
+    /// returned frame map to the scene by its inverse): a camera that moved by `warp`.
+    pub(crate) fn scene_frame(seed: u64, w: u32, h: u32, shift: (f64, f64), theta: f64) -> Frame {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let blobs: Vec<(f64, f64, f64, f64)> = (0..40)
+            .map(|_| {
+                (
+                    rng.random_range(-50.0..w as f64 + 50.0),
+                    rng.random_range(-50.0..h as f64 + 50.0),
+                    rng.random_range(6.0..30.0),
+                    rng.random_range(-60.0..60.0),
+                )
+            })
+            .collect();
+        let (s, c) = theta.sin_cos();
+        let mut px = Vec::with_capacity((w * h) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                // This frame's pixel (x, y) shows the scene point W^-1 (x, y).
+                let (dx, dy) = (x as f64 - shift.0, y as f64 - shift.1);
+                let (sx, sy) = (c * dx + s * dy, -s * dx + c * dy);
+                let v: f64 = blobs
+                    .iter()
+                    .map(|&(bx, by, r, a)| {
+                        a * (-((sx - bx).powi(2) + (sy - by).powi(2)) / (2.0 * r * r)).exp()
+                    })
+                    .sum();
+                px.push((128.0 + v).clamp(0.0, 255.0) as u8);
+            }
+        }
+        Frame::new(0, w, h, Pixels::Gray8(px)).unwrap()
     }
 }

@@ -64,6 +64,8 @@ pub struct Pipeline {
     tracker: Box<dyn Tracker>,
     /// Index and timestamp of the previous frame: continuity for the estimator and `dt`.
     previous: Option<(u64, Option<f64>)>,
+    /// Whether a frame without pixels already said that it runs without compensation.
+    warned_no_pixels: bool,
 }
 
 impl Pipeline {
@@ -78,6 +80,7 @@ impl Pipeline {
             embedder: None,
             tracker,
             previous: None,
+            warned_no_pixels: false,
         }
     }
 
@@ -97,10 +100,11 @@ impl Pipeline {
         self.detect.detector()
     }
 
-    /// Whether the tracker or the camera-motion estimator reads pixels (then frames without
-    /// them cannot be processed).
+    /// Whether the tracker reads pixels (then frames without them cannot be processed). A
+    /// camera-motion estimator that reads them estimates nothing on such frames: the identity,
+    /// as for any frame it cannot align.
     pub fn needs_pixels(&self) -> bool {
-        self.tracker.needs_pixels() || self.motion.needs_pixels()
+        self.tracker.needs_pixels()
     }
 
     /// Runs one frame through detection, camera-motion estimation and tracking. The tracker is
@@ -115,6 +119,12 @@ impl Pipeline {
     pub fn process_meta(&mut self, frame: &FrameMeta) -> Result<FrameResult, PipelineError> {
         if self.needs_pixels() {
             return Err(PipelineError::TrackerNeedsPixels);
+        }
+        if self.motion.needs_pixels() && !self.warned_no_pixels {
+            self.warned_no_pixels = true;
+            tracing::warn!(
+                "frames without pixels (detections only): no camera-motion compensation"
+            );
         }
         let detected = self.detect.detect_meta(frame)?;
         Ok(self.track(FrameContext::from_meta(frame), detected))

@@ -1,9 +1,10 @@
 //! BoT-SORT (Aharon et al., "BoT-SORT: Robust Associations Multi-Pedestrian Tracking", 2022),
 //! reference `NirAharon/BoT-SORT` `tracker/bot_sort.py`: BYTE association (see [`super::byte`])
-//! with the xywh Kalman filter and camera motion compensation applied to the predicted tracks.
+//! with the xywh Kalman filter and camera motion compensation applied to the predicted tracks
+//! (`gmc_method`, by default the reference's `sparseOptFlow`, [`crate::motion::sparse_flow`]).
 //!
-//! Appearance (`with_reid`): the pipeline embeds every detection (the grey-patch embedder so
-//! far, [`crate::appearance::GreyPatch`]), tracks keep an EMA of their matches' vectors, and
+//! Appearance (`with_reid`): the pipeline embeds the high-score detections (`[appearance]`
+//! `embedder`), tracks keep an EMA of their matches' vectors, and
 //! the high-score and unconfirmed associations fuse the cosine distance with IoU as the
 //! reference does, gated by `proximity_thresh` (IoU distance) and `appearance_thresh`
 //! ([`super::byte::AppearanceGate`]). Off by default, as in the reference.
@@ -89,6 +90,15 @@ mod tests {
             let b = id_near(&out, 250.0 - 6.0 * f as f64, 115.0);
             assert_eq!((a, b), (Some(1), Some(2)), "frame {f}");
         }
+    }
+
+    #[test]
+    fn the_default_compensation_is_the_references_sparse_optical_flow() {
+        let c = Config::defaults();
+        assert_eq!(c.botsort.gmc_method, GmcMethod::SparseOptFlow);
+        let set = |v: &str| Config::load(None, &[format!("botsort.gmc_method=\"{v}\"")]);
+        assert_eq!(set("none").unwrap().botsort.gmc_method, GmcMethod::None);
+        assert_eq!(set("ecc").unwrap().botsort.gmc_method, GmcMethod::Ecc);
     }
 
     #[test]

@@ -60,7 +60,11 @@ mod tests {
         let gate = c.oada.params(None).appearance.expect("appearance on");
         assert_eq!((gate.proximity_thresh, gate.appearance_thresh), (0.5, 0.25));
         let embedder = crate::track::embedder_for("oada", &c).unwrap();
-        assert_eq!(embedder.map(|e| e.dim()), Some(256), "the grey patch by default");
+        assert_eq!(
+            embedder.map(|e| e.dim()),
+            Some(256),
+            "the grey patch by default"
+        );
     }
 
     #[test]

@@ -1,0 +1,809 @@
+//! BoT-SORT's `sparseOptFlow` camera-motion estimate (`tracker/gmc.py`, as boxmot runs it):
+//! Shi-Tomasi corners of the previous frame (`goodFeaturesToTrack`: maxCorners 1000, quality
+//! 0.01, minDistance 1, blockSize 3), tracked into the current frame by pyramidal Lucas-Kanade
+//! (Bouguet's, `calcOpticalFlowPyrLK`: window 21, 3 levels, 30 iterations or 0.01 px), and a
+//! 4-degree-of-freedom similarity fitted by RANSAC (`estimateAffinePartial2D`: two-point
+//! samples, 3 px, confidence 0.99) with a least-squares refit on its inliers.
+//!
+//! Both frames are downscaled first (`scale` 0.15, but never below `min_side` px on the short
+//! side: a 320x256 thermal frame is worked at 160x128, BoT-SORT's own `downscale = 2`). Corners
+//! are not taken on the detections (moving objects) nor in a 2% border, as boxmot masks them.
+//! No crate offers the three steps together with OpenCV's conventions; `benchmarks/gmc_parity.py`
+//! checks this one against OpenCV.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::small::{Small, to_full_resolution};
+use super::{Affine, MotionCompensator};
+use crate::core::{Detection, Frame};
+
+/// The references' settings; `min_side` and `border` are ours.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SparseFlowParams {
+    pub scale: f64,
+    pub min_side: u32,
+    pub max_corners: usize,
+    pub quality: f32,
+    pub min_distance: f32,
+    pub window: usize,
+    pub levels: usize,
+    pub max_iterations: u32,
+    pub eps: f32,
+    /// Smallest eigenvalue of a window's gradient matrix, per pixel, of a point worth tracking,
+    /// for grey values in 0..1 and per-pixel gradients: OpenCV's `minEigThreshold` 1e-4 is in
+    /// its fixed-point units (8-bit values, unnormalised Scharr, / 2^20), 63.5x these.
+    pub min_eigen: f32,
+    pub ransac_threshold: f64,
+    pub ransac_iterations: usize,
+    pub confidence: f64,
+    /// Share of the frame on each side where corners are not taken.
+    pub border: f64,
+}
+
+impl Default for SparseFlowParams {
+    fn default() -> Self {
+        Self {
+            scale: 0.15,
+            min_side: 96,
+            max_corners: 1000,
+            quality: 0.01,
+            min_distance: 1.0,
+            window: 21,
+            levels: 3,
+            max_iterations: 30,
+            eps: 0.01,
+            min_eigen: 1e-4 / 63.5,
+            ransac_threshold: 3.0,
+            ransac_iterations: 2000,
+            confidence: 0.99,
+            border: 0.02,
+        }
+    }
+}
+
+/// Why an estimate was rejected (the pipeline then uses the identity).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejection {
+    NoPrevious,
+    /// Fewer than five corners (a flat sky).
+    Textureless,
+    /// Fewer than five corners tracked (a cut, heavy blur).
+    Untracked,
+    /// Fewer than half of the tracked corners, or fewer than four, agree on one motion.
+    Inconsistent,
+    /// A quarter of the frame or more than ~6 degrees between consecutive frames.
+    Implausible,
+}
+
+impl Rejection {
+    pub fn name(self) -> &'static str {
+        match self {
+            Rejection::NoPrevious => "no_previous_frame",
+            Rejection::Textureless => "textureless",
+            Rejection::Untracked => "untracked",
+            Rejection::Inconsistent => "inconsistent",
+            Rejection::Implausible => "implausible",
+        }
+    }
+}
+
+/// A float image with the derivatives LK needs.
+#[derive(Debug, Clone)]
+struct Level {
+    width: usize,
+    height: usize,
+    data: Vec<f32>,
+}
+
+impl Level {
+    fn from_small(s: &Small) -> Self {
+        Self {
+            width: s.width,
+            height: s.height,
+            data: s.data.iter().map(|v| v / 255.0).collect(),
+        }
+    }
+
+    fn at(&self, x: isize, y: isize) -> f32 {
+        let x = x.clamp(0, self.width as isize - 1) as usize;
+        let y = y.clamp(0, self.height as isize - 1) as usize;
+        self.data[y * self.width + x]
+    }
+
+    /// A copy with a border of `pad` replicated pixels on every side and its row stride, so
+    /// the filters below read neighbours without clamping.
+    fn padded(&self, pad: usize) -> (Vec<f32>, usize) {
+        let stride = self.width + 2 * pad;
+        let mut out = Vec::with_capacity(stride * (self.height + 2 * pad));
+        for y in -(pad as isize)..(self.height + pad) as isize {
+            let row = y.clamp(0, self.height as isize - 1) as usize * self.width;
+            let first = self.data[row];
+            let last = self.data[row + self.width - 1];
+            out.extend(std::iter::repeat_n(first, pad));
+            out.extend_from_slice(&self.data[row..row + self.width]);
+            out.extend(std::iter::repeat_n(last, pad));
+        }
+        (out, stride)
+    }
+
+    /// The `(2 half + 1)^2` bilinear samples of the window centred on `(x, y)` into `out`, row by
+    /// row. All share one fractional offset, so the weights are computed once; a window inside
+    /// the image reads without clamping.
+    fn window(&self, x: f32, y: f32, half: isize, out: &mut Vec<f32>) {
+        out.clear();
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (w00, w01, w10, w11) = (
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        );
+        let (xi, yi) = (x0 as isize, y0 as isize);
+        let inside = xi - half >= 0
+            && yi - half >= 0
+            && xi + half + 1 < self.width as isize
+            && yi + half + 1 < self.height as isize;
+        if inside {
+            let (w, n) = (self.width, (2 * half + 1) as usize);
+            out.resize(n * n, 0.0);
+            for (row, dst) in out.chunks_exact_mut(n).enumerate() {
+                let start = (yi - half + row as isize) as usize * w + (xi - half) as usize;
+                // Two rows of n + 1 pixels: contiguous slices, so the loop vectorises.
+                let (a, b) = (
+                    &self.data[start..start + n],
+                    &self.data[start + 1..start + n + 1],
+                );
+                let (c, d) = (
+                    &self.data[start + w..start + w + n],
+                    &self.data[start + w + 1..start + w + n + 1],
+                );
+                for k in 0..n {
+                    dst[k] = w00 * a[k] + w01 * b[k] + w10 * c[k] + w11 * d[k];
+                }
+            }
+        } else {
+            for dy in -half..=half {
+                for dx in -half..=half {
+                    let (px, py) = (xi + dx, yi + dy);
+                    out.push(
+                        w00 * self.at(px, py)
+                            + w01 * self.at(px + 1, py)
+                            + w10 * self.at(px, py + 1)
+                            + w11 * self.at(px + 1, py + 1),
+                    );
+                }
+            }
+        }
+    }
+
+    /// `pyrDown`: the 5-tap binomial filter [1 4 6 4 1] / 16 in both directions, every second
+    /// pixel kept.
+    fn down(&self) -> Self {
+        let (w, h) = (self.width.div_ceil(2), self.height.div_ceil(2));
+        let (src, stride) = self.padded(2);
+        let tap =
+            |a: f32, b: f32, c: f32, d: f32, e: f32| (a + 4.0 * b + 6.0 * c + 4.0 * d + e) / 16.0;
+        // Horizontal pass on every (padded) row, then vertical on the kept rows.
+        let rows = self.height + 4;
+        let mut horiz = vec![0f32; w * rows];
+        for y in 0..rows {
+            let r = &src[y * stride..(y + 1) * stride];
+            for x in 0..w {
+                let c = 2 * x + 2;
+                horiz[y * w + x] = tap(r[c - 2], r[c - 1], r[c], r[c + 1], r[c + 2]);
+            }
+        }
+        let mut data = vec![0f32; w * h];
+        for y in 0..h {
+            let c = 2 * y + 2;
+            for x in 0..w {
+                let v = |yy: usize| horiz[yy * w + x];
+                data[y * w + x] = tap(v(c - 2), v(c - 1), v(c), v(c + 1), v(c + 2));
+            }
+        }
+        Level {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
+    /// Scharr derivatives (x, y), per pixel (OpenCV's LK uses Scharr's 3x3 kernels).
+    fn derivatives(&self) -> (Level, Level) {
+        let (w, h) = (self.width, self.height);
+        let (src, stride) = self.padded(1);
+        let mut gx = vec![0f32; w * h];
+        let mut gy = vec![0f32; w * h];
+        for y in 0..h {
+            let (up, mid, down) = (
+                &src[y * stride..],
+                &src[(y + 1) * stride..],
+                &src[(y + 2) * stride..],
+            );
+            for x in 0..w {
+                let i = y * w + x;
+                gx[i] = (3.0 * (up[x + 2] - up[x])
+                    + 10.0 * (mid[x + 2] - mid[x])
+                    + 3.0 * (down[x + 2] - down[x]))
+                    / 32.0;
+                gy[i] = (3.0 * (down[x] - up[x])
+                    + 10.0 * (down[x + 1] - up[x + 1])
+                    + 3.0 * (down[x + 2] - up[x + 2]))
+                    / 32.0;
+            }
+        }
+        let like = |data| Level {
+            width: w,
+            height: h,
+            data,
+        };
+        (like(gx), like(gy))
+    }
+}
+/// `buildOpticalFlowPyramid`: up to `levels` halvings, stopping before a level no larger than
+/// the window.
+fn pyramid(base: Level, levels: usize, window: usize) -> Vec<Level> {
+    let mut out = vec![base];
+    for _ in 0..levels {
+        let last = &out[out.len() - 1];
+        if last.width.div_ceil(2) <= window || last.height.div_ceil(2) <= window {
+            break;
+        }
+        let next = last.down();
+        out.push(next);
+    }
+    out
+}
+
+/// Smaller eigenvalue of the 2x2 symmetric matrix [[a, b], [b, c]].
+fn min_eigen(a: f32, b: f32, c: f32) -> f32 {
+    (a + c) / 2.0 - (((a - c) / 2.0).powi(2) + b * b).sqrt()
+}
+
+/// `goodFeaturesToTrack` with `blockSize` 3 on the unmasked pixels (`allowed`).
+fn corners(img: &Level, allowed: &[bool], p: &SparseFlowParams) -> Vec<(f32, f32)> {
+    let (w, h) = (img.width, img.height);
+    // Sobel 3x3 derivatives, then the structure tensor summed over 3x3 blocks (border
+    // replicated, as OpenCV's BORDER_REFLECT_101 differs only on the outermost pixel, which
+    // the border mask excludes anyway).
+    let (src, stride) = img.padded(1);
+    let (pw, ph) = (w + 2, h + 2);
+    let mut dx2 = vec![0f32; pw * ph];
+    let mut dy2 = vec![0f32; pw * ph];
+    let mut dxy = vec![0f32; pw * ph];
+    for y in 0..h {
+        let (up, mid, down) = (
+            &src[y * stride..],
+            &src[(y + 1) * stride..],
+            &src[(y + 2) * stride..],
+        );
+        for x in 0..w {
+            let gx = up[x + 2] + 2.0 * mid[x + 2] + down[x + 2] - up[x] - 2.0 * mid[x] - down[x];
+            let gy =
+                down[x] + 2.0 * down[x + 1] + down[x + 2] - up[x] - 2.0 * up[x + 1] - up[x + 2];
+            let i = (y + 1) * pw + x + 1;
+            dx2[i] = gx * gx;
+            dy2[i] = gy * gy;
+            dxy[i] = gx * gy;
+        }
+    }
+    // The tensor of a pixel's 3x3 block; the padding ring is zero (the block stops at the edge).
+    let block = |m: &[f32], x: usize, y: usize| -> f32 {
+        let r0 = y * pw + x;
+        let (r1, r2) = (r0 + pw, r0 + 2 * pw);
+        m[r0]
+            + m[r0 + 1]
+            + m[r0 + 2]
+            + m[r1]
+            + m[r1 + 1]
+            + m[r1 + 2]
+            + m[r2]
+            + m[r2 + 1]
+            + m[r2 + 2]
+    };
+    let mut eig = vec![0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            eig[y * w + x] = min_eigen(block(&dx2, x, y), block(&dxy, x, y), block(&dy2, x, y));
+        }
+    }
+    let max = eig.iter().copied().fold(0.0, f32::max);
+    if max <= 0.0 {
+        return Vec::new();
+    }
+    let thresh = max * p.quality;
+    // Local maxima of the 3x3 neighbourhood above the threshold, strongest first.
+    let mut candidates: Vec<(f32, usize, usize)> = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let v = eig[y * w + x];
+            if v <= thresh || !allowed[y * w + x] {
+                continue;
+            }
+            let is_max = (y.saturating_sub(1)..(y + 2).min(h))
+                .all(|yy| (x.saturating_sub(1)..(x + 2).min(w)).all(|xx| eig[yy * w + xx] <= v));
+            if is_max {
+                candidates.push((v, x, y));
+            }
+        }
+    }
+    candidates.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.2, a.1).cmp(&(b.2, b.1))));
+    // minDistance on a grid of cells that size.
+    let cell = p.min_distance.max(1.0);
+    let (gw, gh) = (
+        (w as f32 / cell).ceil() as usize,
+        (h as f32 / cell).ceil() as usize,
+    );
+    let mut grid: Vec<Vec<(f32, f32)>> = vec![Vec::new(); gw * gh];
+    let mut out = Vec::new();
+    for (_, x, y) in candidates {
+        let (fx, fy) = (x as f32, y as f32);
+        let (cx, cy) = ((fx / cell) as usize, (fy / cell) as usize);
+        let near = (cy.saturating_sub(1)..(cy + 2).min(gh)).any(|gy| {
+            (cx.saturating_sub(1)..(cx + 2).min(gw)).any(|gx| {
+                grid[gy * gw + gx]
+                    .iter()
+                    .any(|&(ox, oy)| (ox - fx).powi(2) + (oy - fy).powi(2) < p.min_distance.powi(2))
+            })
+        });
+        if near {
+            continue;
+        }
+        grid[cy * gw + cx].push((fx, fy));
+        out.push((fx, fy));
+        if out.len() == p.max_corners {
+            break;
+        }
+    }
+    out
+}
+
+/// `sum (i - j) gx`, `sum (i - j) gy` over a window, in 8 lanes so that it vectorises.
+fn mismatch(i: &[f32], j: &[f32], gx: &[f32], gy: &[f32]) -> (f32, f32) {
+    let (mut bx, mut by) = ([0f32; 8], [0f32; 8]);
+    let n = i.len() / 8 * 8;
+    for k in (0..n).step_by(8) {
+        for l in 0..8 {
+            let diff = i[k + l] - j[k + l];
+            bx[l] += diff * gx[k + l];
+            by[l] += diff * gy[k + l];
+        }
+    }
+    let (mut sx, mut sy) = (bx.iter().sum::<f32>(), by.iter().sum::<f32>());
+    for k in n..i.len() {
+        let diff = i[k] - j[k];
+        sx += diff * gx[k];
+        sy += diff * gy[k];
+    }
+    (sx, sy)
+}
+
+/// Pyramidal Lucas-Kanade (Bouguet) of `points` of `prev` into `next`; `None` for a point lost.
+/// `derivs` are `prev`'s Scharr derivatives per level.
+fn track(
+    prev: &[Level],
+    derivs: &[(Level, Level)],
+    next: &[Level],
+    points: &[(f32, f32)],
+    p: &SparseFlowParams,
+) -> Vec<Option<(f32, f32)>> {
+    let half = (p.window / 2) as isize;
+    let area = (p.window * p.window) as f32;
+    let top = prev.len().min(next.len()) - 1;
+    let (mut iv, mut gxv, mut gyv, mut jv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    points
+        .iter()
+        .map(|&(px, py)| {
+            let mut guess = (0f32, 0f32);
+            for level in (0..=top).rev() {
+                let scale = (1usize << level) as f32;
+                let (lx, ly) = (px / scale, py / scale);
+                let j = &next[level];
+                let (ix, iy) = &derivs[level];
+                // The window of the previous frame: values, gradients and their matrix.
+                prev[level].window(lx, ly, half, &mut iv);
+                ix.window(lx, ly, half, &mut gxv);
+                iy.window(lx, ly, half, &mut gyv);
+                let (mut a, mut b, mut c) = (0f32, 0f32, 0f32);
+                for (&gx, &gy) in gxv.iter().zip(&gyv) {
+                    a += gx * gx;
+                    b += gx * gy;
+                    c += gy * gy;
+                }
+                // As OpenCV: a flat window or a step out of the image loses the point on the
+                // finest level; on coarser ones that level is skipped, the guess kept.
+                let det = a * c - b * b;
+                if min_eigen(a, b, c) / area < p.min_eigen || det.abs() < f32::EPSILON {
+                    if level == 0 {
+                        return None;
+                    }
+                    guess = (2.0 * guess.0, 2.0 * guess.1);
+                    continue;
+                }
+                let mut d = (0f32, 0f32);
+                let mut last = (0f32, 0f32);
+                for k in 0..p.max_iterations {
+                    let (nx, ny) = (lx + guess.0 + d.0, ly + guess.1 + d.1);
+                    if nx < -(half as f32)
+                        || ny < -(half as f32)
+                        || nx >= j.width as f32
+                        || ny >= j.height as f32
+                    {
+                        if level == 0 {
+                            return None;
+                        }
+                        break;
+                    }
+                    j.window(nx, ny, half, &mut jv);
+                    let (bx, by) = mismatch(&iv, &jv, &gxv, &gyv);
+                    let step = ((c * bx - b * by) / det, (a * by - b * bx) / det);
+                    d = (d.0 + step.0, d.1 + step.1);
+                    if step.0 * step.0 + step.1 * step.1 < p.eps * p.eps {
+                        break;
+                    }
+                    // An oscillation between two positions: settle in the middle (as OpenCV).
+                    if k > 0 && (step.0 + last.0).abs() < p.eps && (step.1 + last.1).abs() < p.eps {
+                        d = (d.0 - step.0 / 2.0, d.1 - step.1 / 2.0);
+                        break;
+                    }
+                    last = step;
+                }
+                guess = if level > 0 {
+                    (2.0 * (guess.0 + d.0), 2.0 * (guess.1 + d.1))
+                } else {
+                    (guess.0 + d.0, guess.1 + d.1)
+                };
+            }
+            let (nx, ny) = (px + guess.0, py + guess.1);
+            let inside =
+                nx >= 0.0 && ny >= 0.0 && nx < next[0].width as f32 && ny < next[0].height as f32;
+            (inside && nx.is_finite() && ny.is_finite()).then_some((nx, ny))
+        })
+        .collect()
+}
+
+/// A corner in the previous frame and where it was tracked to.
+type Pair = ((f64, f64), (f64, f64));
+
+/// The similarity `[[a, -b, tx], [b, a, ty]]` through two point pairs.
+fn similarity_from_two(p: [(f64, f64); 2], q: [(f64, f64); 2]) -> Option<Affine> {
+    let (dpx, dpy) = (p[1].0 - p[0].0, p[1].1 - p[0].1);
+    let (dqx, dqy) = (q[1].0 - q[0].0, q[1].1 - q[0].1);
+    let n = dpx * dpx + dpy * dpy;
+    if n < 1e-9 {
+        return None;
+    }
+    // (a + ib) = dq / dp in complex numbers.
+    let a = (dqx * dpx + dqy * dpy) / n;
+    let b = (dqy * dpx - dqx * dpy) / n;
+    let tx = q[0].0 - (a * p[0].0 - b * p[0].1);
+    let ty = q[0].1 - (b * p[0].0 + a * p[0].1);
+    Some([[a, -b, tx], [b, a, ty]])
+}
+
+/// The least-squares similarity of the pairs (linear in a, b, tx, ty).
+fn similarity_least_squares(pairs: &[Pair]) -> Option<Affine> {
+    let n = pairs.len() as f64;
+    if pairs.len() < 2 {
+        return None;
+    }
+    let (mut px, mut py, mut qx, mut qy) = (0.0, 0.0, 0.0, 0.0);
+    for &((x, y), (u, v)) in pairs {
+        px += x;
+        py += y;
+        qx += u;
+        qy += v;
+    }
+    let (px, py, qx, qy) = (px / n, py / n, qx / n, qy / n);
+    let (mut sa, mut sb, mut ss) = (0.0, 0.0, 0.0);
+    for &((x, y), (u, v)) in pairs {
+        let (x, y, u, v) = (x - px, y - py, u - qx, v - qy);
+        sa += x * u + y * v;
+        sb += x * v - y * u;
+        ss += x * x + y * y;
+    }
+    if ss < 1e-9 {
+        return None;
+    }
+    let (a, b) = (sa / ss, sb / ss);
+    Some([
+        [a, -b, qx - (a * px - b * py)],
+        [b, a, qy - (b * px + a * py)],
+    ])
+}
+
+fn apply(m: &Affine, (x, y): (f64, f64)) -> (f64, f64) {
+    (
+        m[0][0] * x + m[0][1] * y + m[0][2],
+        m[1][0] * x + m[1][1] * y + m[1][2],
+    )
+}
+
+/// RANSAC over two-point similarities, then the least-squares fit on the best one's inliers;
+/// the fit and its inlier count.
+fn ransac(pairs: &[Pair], p: &SparseFlowParams, rng: &mut ChaCha8Rng) -> Option<(Affine, usize)> {
+    let inliers_of = |m: &Affine| -> Vec<Pair> {
+        pairs
+            .iter()
+            .copied()
+            .filter(|&(a, b)| {
+                let (x, y) = apply(m, a);
+                (x - b.0).hypot(y - b.1) < p.ransac_threshold
+            })
+            .collect()
+    };
+    let mut best: Option<(Affine, usize)> = None;
+    let mut needed = p.ransac_iterations;
+    let mut i = 0;
+    while i < needed.min(p.ransac_iterations) {
+        i += 1;
+        let k0 = rng.random_range(0..pairs.len());
+        let k1 = rng.random_range(0..pairs.len());
+        if k0 == k1 {
+            continue;
+        }
+        let Some(m) = similarity_from_two([pairs[k0].0, pairs[k1].0], [pairs[k0].1, pairs[k1].1])
+        else {
+            continue;
+        };
+        let count = inliers_of(&m).len();
+        if best.is_none_or(|(_, c)| count > c) {
+            best = Some((m, count));
+            // Adaptive stop: enough samples to have drawn two inliers with `confidence`.
+            let w = count as f64 / pairs.len() as f64;
+            let miss = 1.0 - w * w;
+            if miss <= f64::EPSILON {
+                break;
+            }
+            needed = ((1.0 - p.confidence).ln() / miss.ln()).ceil().max(1.0) as usize;
+        }
+    }
+    let (m, _) = best?;
+    let inliers = inliers_of(&m);
+    let refit = similarity_least_squares(&inliers)?;
+    let count = inliers_of(&refit).len();
+    Some((refit, count))
+}
+
+/// What is kept of the previous frame.
+#[derive(Debug, Clone)]
+struct Previous {
+    pyramid: Vec<Level>,
+    derivatives: Vec<(Level, Level)>,
+    corners: Vec<(f32, f32)>,
+    block: usize,
+}
+
+/// The `sparseOptFlow` estimator of one stream.
+#[derive(Debug, Clone, Default)]
+pub struct SparseFlow {
+    params: SparseFlowParams,
+    previous: Option<Previous>,
+    last_rejection: Option<Rejection>,
+}
+
+impl SparseFlow {
+    pub fn new(params: SparseFlowParams) -> Self {
+        Self {
+            params,
+            ..Self::default()
+        }
+    }
+
+    pub fn rejection(&self) -> Option<Rejection> {
+        self.last_rejection
+    }
+
+    /// Pixels of the working image where corners may be taken: not on a detection, not in the
+    /// border.
+    fn allowed(&self, small: &Small, detections: &[Detection]) -> Vec<bool> {
+        let (w, h) = (small.width, small.height);
+        let k = small.block as f64;
+        let (bx, by) = (
+            (w as f64 * self.params.border).ceil() as usize,
+            (h as f64 * self.params.border).ceil() as usize,
+        );
+        let mut allowed = vec![false; w * h];
+        for y in by..h.saturating_sub(by) {
+            for x in bx..w.saturating_sub(bx) {
+                allowed[y * w + x] = true;
+            }
+        }
+        for d in detections {
+            let b = &d.bbox;
+            if !b.is_valid() {
+                continue;
+            }
+            // Small pixel i covers full pixels [k i, k (i + 1)).
+            let lo = |v: f64, n: usize| ((v / k).floor().max(0.0) as usize).min(n);
+            let hi = |v: f64, n: usize| ((v / k).ceil().max(0.0) as usize).min(n);
+            let (x0, x1) = (lo(b.x, w), hi(b.x + b.w, w));
+            let (y0, y1) = (lo(b.y, h), hi(b.y + b.h, h));
+            for y in y0..y1 {
+                allowed[y * w + x0..y * w + x1].fill(false);
+            }
+        }
+        allowed
+    }
+
+    fn estimate_from(&self, prev: &Previous, current: &[Level]) -> Result<Affine, Rejection> {
+        if prev.corners.len() < 5 {
+            return Err(Rejection::Textureless);
+        }
+        let tracked = track(
+            &prev.pyramid,
+            &prev.derivatives,
+            current,
+            &prev.corners,
+            &self.params,
+        );
+        let pairs: Vec<Pair> = prev
+            .corners
+            .iter()
+            .zip(&tracked)
+            .filter_map(|(&a, b)| b.map(|b| ((a.0 as f64, a.1 as f64), (b.0 as f64, b.1 as f64))))
+            .collect();
+        if pairs.len() < 5 {
+            return Err(Rejection::Untracked);
+        }
+        // Seeded per call: the same frames give the same estimate.
+        let mut rng = ChaCha8Rng::seed_from_u64(pairs.len() as u64);
+        let (m, inliers) = ransac(&pairs, &self.params, &mut rng).ok_or(Rejection::Inconsistent)?;
+        if inliers < 4 || 2 * inliers < pairs.len() {
+            return Err(Rejection::Inconsistent);
+        }
+        let scale = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs().sqrt();
+        let rotation = m[1][0].atan2(m[0][0]);
+        let (w, h) = (current[0].width, current[0].height);
+        let max_shift = w.min(h) as f64 * 0.25;
+        if rotation.abs() > 0.1
+            || !(0.9..=1.1).contains(&scale)
+            || m[0][2].hypot(m[1][2]) > max_shift
+        {
+            return Err(Rejection::Implausible);
+        }
+        Ok(to_full_resolution(&m, prev.block))
+    }
+}
+
+impl MotionCompensator for SparseFlow {
+    fn estimate(&mut self, frame: Option<&Frame>, detections: &[Detection]) -> Option<Affine> {
+        let Some(frame) = frame else {
+            self.reset();
+            return None;
+        };
+        let small = Small::of(frame, self.params.scale, self.params.min_side);
+        let allowed = self.allowed(&small, detections);
+        let pyr = pyramid(
+            Level::from_small(&small),
+            self.params.levels,
+            self.params.window,
+        );
+        let result = match self.previous.take() {
+            Some(prev)
+                if (prev.pyramid[0].width, prev.pyramid[0].height, prev.block)
+                    == (pyr[0].width, pyr[0].height, small.block) =>
+            {
+                self.estimate_from(&prev, &pyr)
+            }
+            _ => Err(Rejection::NoPrevious),
+        };
+        let corners = corners(&pyr[0], &allowed, &self.params);
+        self.previous = Some(Previous {
+            derivatives: pyr.iter().map(Level::derivatives).collect(),
+            pyramid: pyr,
+            corners,
+            block: small.block,
+        });
+        self.last_rejection = result.err();
+        result.ok()
+    }
+
+    fn reset(&mut self) {
+        self.previous = None;
+    }
+
+    fn needs_pixels(&self) -> bool {
+        true
+    }
+
+    fn last_rejection(&self) -> Option<&'static str> {
+        self.last_rejection.map(Rejection::name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{BBox, Pixels};
+    use crate::motion::test_scenes::scene_frame;
+
+    fn corner_error(m: &Affine, shift: (f64, f64), theta: f64, w: f64, h: f64) -> f64 {
+        let (s, c) = theta.sin_cos();
+        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .iter()
+            .map(|&(x, y)| {
+                let want = (c * x - s * y + shift.0, s * x + c * y + shift.1);
+                let got = apply(m, (x, y));
+                (got.0 - want.0).hypot(got.1 - want.1)
+            })
+            .sum::<f64>()
+            / 4.0
+    }
+
+    #[test]
+    fn recovers_known_camera_motions_at_full_resolution() {
+        for (shift, theta) in [((6.0, -4.0), 0.0), ((-11.5, 3.25), 0.01), ((0.0, 0.0), 0.0)] {
+            let prev = scene_frame(3, 320, 256, (0.0, 0.0), 0.0);
+            let curr = scene_frame(3, 320, 256, shift, theta);
+            let mut gmc = SparseFlow::new(SparseFlowParams::default());
+            assert_eq!(gmc.estimate(Some(&prev), &[]), None);
+            assert_eq!(gmc.rejection(), Some(Rejection::NoPrevious));
+            let m = gmc.estimate(Some(&curr), &[]).expect("estimated");
+            let err = corner_error(&m, shift, theta, 320.0, 256.0);
+            assert!(
+                err < 1.0,
+                "shift {shift:?} theta {theta}: corner error {err} ({m:?})"
+            );
+        }
+    }
+
+    #[test]
+    fn flat_frames_and_cuts_are_rejected_not_guessed() {
+        let flat = Frame::new(0, 160, 128, Pixels::Gray8(vec![90; 160 * 128])).unwrap();
+        let mut gmc = SparseFlow::new(SparseFlowParams::default());
+        gmc.estimate(Some(&flat), &[]);
+        assert_eq!(gmc.estimate(Some(&flat), &[]), None);
+        assert_eq!(gmc.rejection(), Some(Rejection::Textureless));
+        gmc.reset();
+        gmc.estimate(Some(&scene_frame(1, 160, 128, (0.0, 0.0), 0.0)), &[]);
+        assert_eq!(
+            gmc.estimate(Some(&scene_frame(2, 160, 128, (0.0, 0.0), 0.0)), &[]),
+            None
+        );
+        assert!(gmc.rejection().is_some_and(|r| r != Rejection::NoPrevious));
+    }
+
+    #[test]
+    fn corners_are_not_taken_on_detections_or_the_border() {
+        let frame = scene_frame(5, 320, 256, (0.0, 0.0), 0.0);
+        let gmc = SparseFlow::new(SparseFlowParams::default());
+        let small = Small::of(&frame, gmc.params.scale, gmc.params.min_side);
+        assert_eq!(small.block, 2, "320x256 is worked at 160x128");
+        let det = Detection::new(BBox::from_xywh(100.0, 60.0, 41.0, 30.0), 0.9, 0);
+        let allowed = gmc.allowed(&small, &[det]);
+        let level = Level::from_small(&small);
+        let found = corners(&level, &allowed, &gmc.params);
+        assert!(found.len() > 20, "{} corners", found.len());
+        for &(x, y) in &found {
+            let (fx, fy) = (x as f64 * 2.0, y as f64 * 2.0);
+            assert!(
+                !(98.0..=142.0).contains(&fx) || !(58.0..=92.0).contains(&fy),
+                "{x},{y}"
+            );
+            assert!(
+                (4.0..156.0).contains(&x) && (3.0..125.0).contains(&y),
+                "{x},{y}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_two_point_and_least_squares_similarities_are_exact_on_exact_pairs() {
+        let m: Affine = [[0.99, -0.05, 3.0], [0.05, 0.99, -2.0]];
+        let pts = [(10.0, 20.0), (40.0, 5.0), (70.0, 60.0), (15.0, 90.0)];
+        let pairs: Vec<_> = pts.iter().map(|&p| (p, apply(&m, p))).collect();
+        let two = similarity_from_two([pairs[0].0, pairs[1].0], [pairs[0].1, pairs[1].1]).unwrap();
+        let ls = similarity_least_squares(&pairs).unwrap();
+        for fit in [two, ls] {
+            for r in 0..2 {
+                for c in 0..3 {
+                    assert!((fit[r][c] - m[r][c]).abs() < 1e-9, "{fit:?}");
+                }
+            }
+        }
+        assert!(similarity_from_two([(1.0, 1.0), (1.0, 1.0)], [(0.0, 0.0), (2.0, 2.0)]).is_none());
+    }
+}
