@@ -155,3 +155,37 @@ fn pixel_trackers_need_images_and_other_inputs_need_a_detector() {
         "{stderr}"
     );
 }
+
+#[test]
+fn appearance_trackers_run_on_sequences_with_images_and_refuse_detections_only_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (blank, pixels) = (tmp.path().join("BLANK"), tmp.path().join("PIXELS"));
+    write_mot_sequence(&blank, 6, false);
+    write_mot_sequence(&pixels, 12, true);
+    for tracker in ["strongsort", "deepsort"] {
+        let out = tmp.path().join(format!("out-{tracker}"));
+        let o = uavtrack(&[
+            "track",
+            "--input",
+            blank.to_str().unwrap(),
+            pixels.to_str().unwrap(),
+            "--tracker",
+            tracker,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{tracker}: {stderr}");
+        assert!(
+            stderr.contains("BLANK: FAILED") && stderr.contains("needs pixels"),
+            "{tracker}: {stderr}"
+        );
+        let text = std::fs::read_to_string(out.join("PIXELS.txt")).unwrap();
+        let mut ids: Vec<&str> = text.lines().map(|l| l.split(',').nth(1).unwrap()).collect();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids, ["1", "2"], "{tracker}: two objects, two ids");
+        // Confirmed from the third match on (n_init = 3): frames 3..12 of both objects.
+        assert_eq!(text.lines().count(), 20, "{tracker}: {text}");
+    }
+}
