@@ -55,3 +55,33 @@ fn gmc_recovers_a_pan_and_refuses_a_flat_pair() {
     assert!(r["warp"].is_null(), "{r}");
     assert_eq!(r["rejected"], "textureless");
 }
+
+#[test]
+fn gmc_video_gives_one_line_per_frame_with_the_pan_between_them() {
+    let dir = tempfile::tempdir().unwrap();
+    for (k, dx) in [0.0, 4.0, 8.0].iter().enumerate() {
+        write_scene(&dir.path().join(format!("{k:06}.png")), *dx, 0.0);
+    }
+    for method in ["ecc", "sparseOptFlow"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
+            .args(["gmc", "--method", method, "--video"])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 3, "{method}");
+        assert_eq!(lines[0]["rejected"], "no_previous_frame");
+        for l in &lines[1..] {
+            let tx = l["warp"][0][2].as_f64().unwrap();
+            assert!((tx - 4.0).abs() < 0.5, "{method}: {l}");
+        }
+    }
+}
