@@ -145,7 +145,14 @@ impl Level {
             && yi - half >= 0
             && xi + half + 1 < self.width as isize
             && yi + half + 1 < self.height as isize;
-        if inside {
+        if inside && fx == 0.0 && fy == 0.0 {
+            // On the pixel grid (corners are found at whole pixels): the pixels themselves.
+            let (w, n) = (self.width, (2 * half + 1) as usize);
+            for row in 0..n {
+                let start = (yi - half + row as isize) as usize * w + (xi - half) as usize;
+                out.extend_from_slice(&self.data[start..start + n]);
+            }
+        } else if inside {
             let (w, n) = (self.width, (2 * half + 1) as usize);
             out.resize(n * n, 0.0);
             for (row, dst) in out.chunks_exact_mut(n).enumerate() {
@@ -289,26 +296,33 @@ fn corners(img: &Level, allowed: &[bool], p: &SparseFlowParams) -> Vec<(f32, f32
             dxy[i] = gx * gy;
         }
     }
-    // The tensor of a pixel's 3x3 block; the padding ring is zero (the block stops at the edge).
-    let block = |m: &[f32], x: usize, y: usize| -> f32 {
-        let r0 = y * pw + x;
-        let (r1, r2) = (r0 + pw, r0 + 2 * pw);
-        m[r0]
-            + m[r0 + 1]
-            + m[r0 + 2]
-            + m[r1]
-            + m[r1 + 1]
-            + m[r1 + 2]
-            + m[r2]
-            + m[r2 + 1]
-            + m[r2 + 2]
-    };
-    let mut eig = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            eig[y * w + x] = min_eigen(block(&dx2, x, y), block(&dxy, x, y), block(&dy2, x, y));
+    // The tensor of each pixel's 3x3 block, by separable sums; the padding ring is zero (the
+    // block stops at the edge).
+    let block = |m: &[f32]| -> Vec<f32> {
+        let mut rows = vec![0f32; pw * ph];
+        for y in 0..ph {
+            let r = &m[y * pw..(y + 1) * pw];
+            for x in 1..pw - 1 {
+                rows[y * pw + x] = r[x - 1] + r[x] + r[x + 1];
+            }
         }
-    }
+        let mut out = vec![0f32; w * h];
+        for y in 0..h {
+            let (a, b, c) = (
+                &rows[y * pw..],
+                &rows[(y + 1) * pw..],
+                &rows[(y + 2) * pw..],
+            );
+            for x in 0..w {
+                out[y * w + x] = a[x + 1] + b[x + 1] + c[x + 1];
+            }
+        }
+        out
+    };
+    let (sxx, sxy, syy) = (block(&dx2), block(&dxy), block(&dy2));
+    let eig: Vec<f32> = (0..w * h)
+        .map(|i| min_eigen(sxx[i], sxy[i], syy[i]))
+        .collect();
     let max = eig.iter().copied().fold(0.0, f32::max);
     if max <= 0.0 {
         return Vec::new();
