@@ -271,6 +271,59 @@ mod tests {
         }
     }
 
+    /// Answers frames without pixels too (a replay detector's place in the stream).
+    struct MetaBoxes(FixedBoxes);
+
+    impl Detector for MetaBoxes {
+        fn class_names(&self) -> &[String] {
+            self.0.class_names()
+        }
+        fn native_size(&self) -> Option<InputSize> {
+            None
+        }
+        fn detect(
+            &mut self,
+            w: FrameWindow<'_>,
+            s: Option<InputSize>,
+        ) -> Result<DetectorOutput, DetectError> {
+            self.0.detect(w, s)
+        }
+        fn detect_meta(&mut self, _: &FrameMeta) -> Result<DetectorOutput, DetectError> {
+            Ok(DetectorOutput::default())
+        }
+    }
+
+    #[test]
+    fn frames_without_pixels_run_with_compensation_off_but_not_a_pixel_tracker() {
+        let meta = |index| FrameMeta {
+            index,
+            width: 64,
+            height: 48,
+            timestamp: None,
+        };
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let stage = DetectStage::new(Box::new(MetaBoxes(FixedBoxes::new(Vec::new()))), None, 1.0);
+        let gmc = crate::motion::build(crate::motion::GmcMethod::SparseOptFlow);
+        let mut p = Pipeline::new(stage, gmc, Box::new(Probe(Arc::clone(&seen))));
+        for i in 0..3 {
+            p.process_meta(&meta(i)).unwrap();
+        }
+        assert!(p.warned_no_pixels);
+        assert!(
+            seen.lock().unwrap().iter().all(|s| !s.1),
+            "no camera motion"
+        );
+        // A tracker that reads pixels still refuses them.
+        let stage = DetectStage::new(Box::new(MetaBoxes(FixedBoxes::new(Vec::new()))), None, 1.0);
+        let tracker =
+            crate::track::deep::DeepTracker::new(crate::config::Config::defaults().deepsort);
+        let mut p = Pipeline::new(stage, Box::new(crate::motion::NoMotion), Box::new(tracker));
+        assert!(matches!(
+            p.process_meta(&meta(0)),
+            Err(PipelineError::TrackerNeedsPixels)
+        ));
+    }
+
     /// A shift of one pixel per frame; counts resets.
     struct Panning(Arc<Mutex<u32>>);
 
