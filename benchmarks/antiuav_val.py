@@ -52,8 +52,9 @@ VARIANTS = [
     ("paper + gate + evidence (thresh 6)", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.evidence_thresh=6.0"]),
     ("paper + gate + evidence + veto", "mdtc", PAPER, GATE + EVIDENCE + ["mdtc.class_veto_iou=0.5"]),
     ("(d) default", "mdtc", None, []),
-    # camera-motion compensation of the prediction (ECC between consecutive frames)
+    # camera-motion compensation of the prediction (ECC or sparse flow between consecutive frames)
     ("default + gmc ecc", "mdtc", None, ['mdtc.gmc_method="ecc"']),
+    ("default + gmc sparseOptFlow", "mdtc", None, ['mdtc.gmc_method="sparseOptFlow"']),
     # theta_d above the detector's F1 point: boxes between 0.25 and it must pass the motion
     # association and NCC verification instead of being trusted
     ("theta_d 0.35 (else default)", "mdtc", None, ["mdtc.det_thresh=0.35"]),
