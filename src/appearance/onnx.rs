@@ -21,6 +21,7 @@ use serde::Deserialize;
 use super::{Embedder, Embedding, l2_normalise};
 use crate::config::OnnxConfig;
 use crate::core::{BBox, Frame, InputSize, Pixels};
+use crate::detect::onnx::runtime;
 
 /// Most boxes one network run takes; more are run in chunks.
 const MAX_BATCH: usize = 64;
@@ -156,29 +157,13 @@ impl OnnxEmbedder {
     /// Opens embedder `name` (`NAME.onnx` and `NAME.toml`) from the model folders. Errors name
     /// the embedder, never a path (a stream's config may name it).
     pub fn open(name: &str, onnx: &OnnxConfig) -> Result<Self, String> {
-        let path = onnx
-            .model_dirs()
-            .into_iter()
-            .map(|d| d.join(format!("{name}.onnx")))
-            .find(|p| p.is_file())
-            .ok_or("no such embedder in the models folder")?;
-        Self::load(&path)
+        Self::load(&runtime::find_named(name, onnx, "embedder")?)
     }
 
     /// Loads `path` and the card beside it.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path.with_extension("toml"))
-            .map_err(|_| "the embedder has no card (NAME.toml beside NAME.onnx)".to_string())?;
-        let card: EmbedderCard =
-            toml::from_str(&text).map_err(|e| format!("its card does not parse: {e}"))?;
+        let (card, session) = runtime::load_with_card::<EmbedderCard>(path, "embedder")?;
         let size = card.validate()?;
-        let env = crate::detect::onnx::runtime::environment()?;
-        let session = Session::builder(env)
-            .map_err(|e| e.to_string())?
-            .with_intra_threads(1)
-            .map_err(|e| e.to_string())?
-            .commit_from_file(path)
-            .map_err(|e| format!("ONNX Runtime cannot load it: {e}"))?;
         Ok(Self {
             card,
             size,

@@ -13,6 +13,7 @@ use super::Decider;
 use super::state::{FEATURE_NAMES, FEATURES, State};
 use crate::config::OnnxConfig;
 use crate::core::InputSize;
+use crate::detect::onnx::runtime;
 
 /// `NAME.toml` of a policy (the fields the runtime reads; the rest is for people).
 #[derive(Debug, Clone, Deserialize)]
@@ -74,29 +75,13 @@ impl LearnedPolicy {
     /// Opens policy `name` (`NAME.onnx` and `NAME.toml`) from the model folders. Errors name the
     /// policy, never a path (a stream's config may name it).
     pub fn open(name: &str, onnx: &OnnxConfig) -> Result<Self, String> {
-        let path = onnx
-            .model_dirs()
-            .into_iter()
-            .map(|d| d.join(format!("{name}.onnx")))
-            .find(|p| p.is_file())
-            .ok_or("no such policy in the models folder")?;
-        Self::load(&path)
+        Self::load(&runtime::find_named(name, onnx, "policy")?)
     }
 
     /// Loads `path` and the card beside it.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path.with_extension("toml"))
-            .map_err(|_| "the policy has no card (NAME.toml beside NAME.onnx)".to_string())?;
-        let card: PolicyCard =
-            toml::from_str(&text).map_err(|e| format!("its card does not parse: {e}"))?;
+        let (card, session) = runtime::load_with_card::<PolicyCard>(path, "policy")?;
         card.validate()?;
-        let env = crate::detect::onnx::runtime::environment()?;
-        let session = Session::builder(env)
-            .map_err(|e| e.to_string())?
-            .with_intra_threads(1)
-            .map_err(|e| e.to_string())?
-            .commit_from_file(path)
-            .map_err(|e| format!("ONNX Runtime cannot load it: {e}"))?;
         Ok(Self { card, session })
     }
 

@@ -12,6 +12,10 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use ort::environment::Environment;
+use ort::session::Session;
+use serde::de::DeserializeOwned;
+
+use crate::config::OnnxConfig;
 
 /// Folder (relative to the project root) that `scripts/setup.sh` installs the wheel into.
 pub const LOCAL_DIR: &str = ".onnxruntime";
@@ -180,4 +184,33 @@ fn load() -> Result<Loaded, String> {
         errors.join("; "),
         install_hint()
     ))
+}
+
+/// `NAME.onnx` of the model folders: the small models a stream's config names by NAME (SOAR
+/// policies, appearance embedders). `what` ("policy", "embedder") words the error, which names
+/// no path.
+pub fn find_named(name: &str, onnx: &OnnxConfig, what: &str) -> Result<PathBuf, String> {
+    onnx.model_dirs()
+        .into_iter()
+        .map(|d| d.join(format!("{name}.onnx")))
+        .find(|p| p.is_file())
+        .ok_or_else(|| format!("no such {what} in the models folder"))
+}
+
+/// A small model and its card (`NAME.toml` beside `NAME.onnx`, parsed as `T`), run on one
+/// thread. `what` words the errors, which name no path.
+pub fn load_with_card<T: DeserializeOwned>(
+    path: &Path,
+    what: &str,
+) -> Result<(T, Session), String> {
+    let text = std::fs::read_to_string(path.with_extension("toml"))
+        .map_err(|_| format!("the {what} has no card (NAME.toml beside NAME.onnx)"))?;
+    let card: T = toml::from_str(&text).map_err(|e| format!("its card does not parse: {e}"))?;
+    let session = Session::builder(environment()?)
+        .map_err(|e| e.to_string())?
+        .with_intra_threads(1)
+        .map_err(|e| e.to_string())?
+        .commit_from_file(path)
+        .map_err(|e| format!("ONNX Runtime cannot load it: {e}"))?;
+    Ok((card, session))
 }
