@@ -281,16 +281,23 @@ impl BoxFilter {
         true
     }
 
-    /// Squared Mahalanobis distance of box `b` from the state's projection, over all four
-    /// measured coordinates and without NSA (DeepSORT's `gating_distance`); `+inf` when the
-    /// projected covariance is not positive definite.
-    pub fn gating_distance(&self, b: &BBox) -> f64 {
+    /// Squared Mahalanobis distances of boxes `boxes` from the state's projection, over all
+    /// four measured coordinates and without NSA (DeepSORT's `gating_distance`, the projection
+    /// factored once for all of them); `+inf` when the projected covariance is not positive
+    /// definite.
+    pub fn gating_distances<'a>(&self, boxes: impl IntoIterator<Item = &'a BBox>) -> Vec<f64> {
         let (mean, cov) = self.project(1.0);
-        let Some(chol) = cov.cholesky() else {
-            return f64::INFINITY;
-        };
-        let d = Self::measure(self.model, b) - mean;
-        d.dot(&chol.solve(&d))
+        let chol = cov.cholesky();
+        boxes
+            .into_iter()
+            .map(|b| match &chol {
+                Some(chol) => {
+                    let d = Self::measure(self.model, b) - mean;
+                    d.dot(&chol.solve(&d))
+                }
+                None => f64::INFINITY,
+            })
+            .collect()
     }
 
     /// Sets the size velocities to 0, as ByteTrack (h velocity) and BoT-SORT (w and h
@@ -431,7 +438,7 @@ mod tests {
         let mut nsa_std = kf.clone();
         let measured = BBox::from_xywh(12.0, 20.0, 20.0, 40.0);
         // Mahalanobis: only x is off (by 2), against its innovation variance 26.25 + 4.
-        assert!((kf.gating_distance(&measured) - 4.0 / 30.25).abs() < 1e-12);
+        assert!((kf.gating_distances([&measured])[0] - 4.0 / 30.25).abs() < 1e-12);
 
         assert!(kf.update(&measured, Nsa::Off, 0.9));
         let s = 26.25 + 4.0;

@@ -189,10 +189,17 @@ impl DeepTracker {
         emb: &[Option<&Embedding>],
     ) -> Matrix {
         let lambda = self.config.mc_lambda;
+        let gating: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|&i| {
+                let boxes = cols.iter().map(|&d| &dets[d].bbox);
+                self.tracks[i].kf.gating_distances(boxes)
+            })
+            .collect();
         Matrix::from_fn(rows.len(), cols.len(), |r, c| {
             let t = &self.tracks[rows[r]];
             let d = cols[c];
-            let mahalanobis = t.kf.gating_distance(&dets[d].bbox);
+            let mahalanobis = gating[r][c];
             let appearance = if mahalanobis > CHI2INV95_4 {
                 INFTY_COST
             } else {
