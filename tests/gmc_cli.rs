@@ -19,11 +19,11 @@ fn write_scene(path: &Path, dx: f64, dy: f64) {
     img.save(path).unwrap();
 }
 
-fn gmc(prev: &Path, curr: &Path) -> Value {
+/// `uavtrack gmc ARGS...`'s standard output; it must succeed.
+fn run_gmc(args: &[&std::ffi::OsStr]) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
-        .args(["gmc", "--method", "ecc", "--json"])
-        .arg(prev)
-        .arg(curr)
+        .arg("gmc")
+        .args(args)
         .output()
         .unwrap();
     assert!(
@@ -31,7 +31,18 @@ fn gmc(prev: &Path, curr: &Path) -> Value {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).unwrap()
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn gmc(prev: &Path, curr: &Path) -> Value {
+    let args = [
+        "--method".as_ref(),
+        "ecc".as_ref(),
+        "--json".as_ref(),
+        prev.as_os_str(),
+        curr.as_os_str(),
+    ];
+    serde_json::from_str(&run_gmc(&args)).unwrap()
 }
 
 #[test]
@@ -63,17 +74,13 @@ fn gmc_video_gives_one_line_per_frame_with_the_pan_between_them() {
         write_scene(&dir.path().join(format!("{k:06}.png")), *dx, 0.0);
     }
     for method in ["ecc", "sparseOptFlow"] {
-        let out = Command::new(env!("CARGO_BIN_EXE_uavtrack"))
-            .args(["gmc", "--method", method, "--video"])
-            .arg(dir.path())
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let lines: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        let args = [
+            "--method".as_ref(),
+            method.as_ref(),
+            "--video".as_ref(),
+            dir.path().as_os_str(),
+        ];
+        let lines: Vec<Value> = run_gmc(&args)
             .lines()
             .map(|l| serde_json::from_str(l).unwrap())
             .collect();

@@ -18,8 +18,12 @@ pub fn new(config: &DeepConfig) -> DeepTracker {
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::track::deep::tests::{look, step_with};
-    use crate::track::sort::tests::{crossing, id_near};
+    use crate::track::deep::tests::crossing_keeps_ids;
+
+    #[test]
+    fn crossing_objects_that_look_different_keep_their_ids() {
+        crossing_keeps_ids(&mut new(&Config::defaults().deepsort));
+    }
 
     #[test]
     fn defaults_are_the_references() {
@@ -33,20 +37,5 @@ mod tests {
             (c.mc_lambda, c.ema_alpha, c.nsa, c.matching_cascade),
             (1.0, 0.0, false, true)
         );
-    }
-
-    #[test]
-    fn crossing_objects_that_look_different_keep_their_ids() {
-        let mut t = new(&Config::defaults().deepsort);
-        for f in 0..40 {
-            let out = step_with(&mut t, &crossing(f), &[look(0), look(1)]);
-            if f < 2 {
-                assert!(out.tracks.is_empty(), "tentative until n_init");
-                continue;
-            }
-            let a = id_near(&out, 10.0 + 6.0 * f as f64, 100.0);
-            let b = id_near(&out, 250.0 - 6.0 * f as f64, 115.0);
-            assert_eq!((a, b), (Some(1), Some(2)), "frame {f}");
-        }
     }
 }

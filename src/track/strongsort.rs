@@ -21,8 +21,13 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::motion::GmcMethod;
-    use crate::track::deep::tests::{look, step_with};
-    use crate::track::sort::tests::{crossing, det, id_near};
+    use crate::track::deep::tests::{crossing_keeps_ids, look, step_with};
+    use crate::track::sort::tests::det;
+
+    #[test]
+    fn crossing_objects_that_look_different_keep_their_ids() {
+        crossing_keeps_ids(&mut new(&Config::defaults().strongsort));
+    }
 
     #[test]
     fn defaults_are_the_references() {
@@ -38,19 +43,6 @@ mod tests {
         assert_eq!(c.min_conf, 0.6);
         assert!(c.nsa && !c.matching_cascade);
         assert_eq!(c.gmc_method, GmcMethod::Ecc);
-    }
-
-    #[test]
-    fn crossing_objects_that_look_different_keep_their_ids() {
-        let mut t = new(&Config::defaults().strongsort);
-        for f in 0..40 {
-            let out = step_with(&mut t, &crossing(f), &[look(0), look(1)]);
-            if f >= 2 {
-                let a = id_near(&out, 10.0 + 6.0 * f as f64, 100.0);
-                let b = id_near(&out, 250.0 - 6.0 * f as f64, 115.0);
-                assert_eq!((a, b), (Some(1), Some(2)), "frame {f}");
-            }
-        }
     }
 
     #[test]

@@ -395,6 +395,22 @@ pub(crate) mod tests {
         t.step(&ctx, dets)
     }
 
+    /// Two objects crossing, each with its own look: tentative until `n_init` (3), then ids 1
+    /// and 2 for good.
+    pub(crate) fn crossing_keeps_ids(t: &mut DeepTracker) {
+        use crate::track::sort::tests::{crossing, id_near};
+        for f in 0..40 {
+            let out = step_with(t, &crossing(f), &[look(0), look(1)]);
+            if f < 2 {
+                assert!(out.tracks.is_empty(), "tentative until n_init");
+                continue;
+            }
+            let a = id_near(&out, 10.0 + 6.0 * f as f64, 100.0);
+            let b = id_near(&out, 250.0 - 6.0 * f as f64, 115.0);
+            assert_eq!((a, b), (Some(1), Some(2)), "frame {f}");
+        }
+    }
+
     #[test]
     fn min_cost_matching_drops_pairs_above_the_limit_after_solving() {
         // Row 0 prefers col 0 (0.1); row 1 can only afford col 1 (0.3 > limit 0.2: unmatched).
