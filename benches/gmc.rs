@@ -1,4 +1,4 @@
-//! Camera-motion estimation per frame: ECC and sparseOptFlow on real consecutive thermal frames
+//! Camera-motion estimation per frame: ECC, sparseOptFlow, orb and orb_adalam on real consecutive thermal frames
 //! (frames 100 and 101 of `train/IR_DRONE_001.mp4` of the shared data), at the camera's 320x256
 //! and scaled to 1280x720; each call estimates the motion from the previous frame (the two frames
 //! alternate).
@@ -52,7 +52,12 @@ fn pair(w: u32, h: u32) -> [Frame; 2] {
 fn bench(c: &mut Criterion) {
     for (w, h) in [(320, 256), (1280, 720)] {
         let frames = pair(w, h);
-        for method in [GmcMethod::Ecc, GmcMethod::SparseOptFlow] {
+        for method in [
+            GmcMethod::Ecc,
+            GmcMethod::SparseOptFlow,
+            GmcMethod::Orb,
+            GmcMethod::OrbAdalam,
+        ] {
             let mut gmc = motion::build(method);
             let mut k = 0;
             c.bench_function(&format!("{method:?} {w}x{h}"), |b| {

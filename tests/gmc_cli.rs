@@ -34,10 +34,10 @@ fn run_gmc(args: &[&std::ffi::OsStr]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
-fn gmc(prev: &Path, curr: &Path) -> Value {
+fn gmc(method: &str, prev: &Path, curr: &Path) -> Value {
     let args = [
         "--method".as_ref(),
-        "ecc".as_ref(),
+        method.as_ref(),
         "--json".as_ref(),
         prev.as_os_str(),
         curr.as_os_str(),
@@ -51,7 +51,7 @@ fn gmc_recovers_a_pan_and_refuses_a_flat_pair() {
     let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
     write_scene(&a, 0.0, 0.0);
     write_scene(&b, 7.0, -5.0);
-    let r = gmc(&a, &b);
+    let r = gmc("ecc", &a, &b);
     let t = (
         r["warp"][0][2].as_f64().unwrap(),
         r["warp"][1][2].as_f64().unwrap(),
@@ -62,9 +62,13 @@ fn gmc_recovers_a_pan_and_refuses_a_flat_pair() {
     image::GrayImage::from_pixel(320, 256, image::Luma([40]))
         .save(&flat)
         .unwrap();
-    let r = gmc(&flat, &flat);
-    assert!(r["warp"].is_null(), "{r}");
-    assert_eq!(r["rejected"], "textureless");
+    // Every estimator that reads pixels refuses a flat pair, by the name users configure it by.
+    for method in ["ecc", "sparseOptFlow", "orb", "orb_adalam"] {
+        let r = gmc(method, &flat, &flat);
+        assert!(r["warp"].is_null(), "{r}");
+        assert_eq!(r["rejected"], "textureless", "{method}");
+        assert_eq!(r["method"], method);
+    }
 }
 
 #[test]

@@ -1,10 +1,12 @@
 //! Camera motion: the seam every camera-motion estimator implements (BoT-SORT's GMC,
-//! StrongSORT's ECC, a global translation for thermal pan/tilt units). The pipeline runs the
-//! stream's estimator once per frame and hands its result to the tracker in
-//! [`crate::track::FrameContext::camera_motion`]; trackers never call it themselves. Only
-//! `none`, `ecc` and `sparseOptFlow` exist so far.
+//! StrongSORT's ECC, DC-MOT's AdaLAM-filtered ORB). The pipeline runs the stream's estimator
+//! once per frame and hands its result to the tracker in
+//! [`crate::track::FrameContext::camera_motion`]; trackers never call it themselves.
 
+pub mod adalam;
 pub mod ecc;
+pub mod orb;
+pub mod robust;
 pub mod small;
 pub mod sparse_flow;
 
@@ -49,6 +51,13 @@ pub enum GmcMethod {
     #[serde(rename = "sparseOptFlow")]
     #[value(name = "sparseOptFlow")]
     SparseOptFlow,
+    /// FAST + ORB + ratio-tested matches + RANSAC similarity (boxmot's `orb`), [`orb::Orb`].
+    Orb,
+    /// ORB matches filtered by local affine consistency (AdaLAM), then a RANSAC homography
+    /// (DC-MOT), [`orb::Orb`] with [`adalam`].
+    #[serde(rename = "orb_adalam")]
+    #[value(name = "orb_adalam")]
+    OrbAdalam,
 }
 
 /// The identity: a static camera.
@@ -75,6 +84,14 @@ pub fn build(method: GmcMethod) -> Box<dyn MotionCompensator> {
         GmcMethod::SparseOptFlow => Box::new(sparse_flow::SparseFlow::new(
             sparse_flow::SparseFlowParams::default(),
         )),
+        GmcMethod::Orb => Box::new(orb::Orb::new(
+            orb::OrbParams::default(),
+            orb::MatchFilter::RatioSimilarity,
+        )),
+        GmcMethod::OrbAdalam => Box::new(orb::Orb::new(
+            orb::OrbParams::default(),
+            orb::MatchFilter::Adalam(adalam::AdalamParams::default()),
+        )),
     }
 }
 
@@ -89,17 +106,34 @@ pub(crate) mod test_scenes {
     /// A smooth random scene (sum of blobs), sampled through `warp` (full-res points of the
     /// returned frame map to the scene by its inverse): a camera that moved by `warp`.
     pub(crate) fn scene_frame(seed: u64, w: u32, h: u32, shift: (f64, f64), theta: f64) -> Frame {
+        render(seed, w, h, shift, theta, 0)
+    }
+
+    /// The same kind of scene with hard-edged squares on it: corners for FAST, which smooth
+    /// blobs lack.
+    pub(crate) fn edged_scene_frame(
+        seed: u64,
+        w: u32,
+        h: u32,
+        shift: (f64, f64),
+        theta: f64,
+    ) -> Frame {
+        render(seed, w, h, shift, theta, 60)
+    }
+
+    fn render(seed: u64, w: u32, h: u32, shift: (f64, f64), theta: f64, squares: usize) -> Frame {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let blobs: Vec<(f64, f64, f64, f64)> = (0..40)
-            .map(|_| {
-                (
-                    rng.random_range(-50.0..w as f64 + 50.0),
-                    rng.random_range(-50.0..h as f64 + 50.0),
-                    rng.random_range(6.0..30.0),
-                    rng.random_range(-60.0..60.0),
-                )
-            })
-            .collect();
+        let mut spot = |size: std::ops::Range<f64>, amplitude: f64| {
+            (
+                rng.random_range(-50.0..w as f64 + 50.0),
+                rng.random_range(-50.0..h as f64 + 50.0),
+                rng.random_range(size),
+                rng.random_range(-amplitude..amplitude),
+            )
+        };
+        let blobs: Vec<(f64, f64, f64, f64)> = (0..40).map(|_| spot(6.0..30.0, 60.0)).collect();
+        let boxes: Vec<(f64, f64, f64, f64)> =
+            (0..squares).map(|_| spot(4.0..12.0, 70.0)).collect();
         let (s, c) = theta.sin_cos();
         let mut px = Vec::with_capacity((w * h) as usize);
         for y in 0..h {
@@ -107,15 +141,40 @@ pub(crate) mod test_scenes {
                 // This frame's pixel (x, y) shows the scene point W^-1 (x, y).
                 let (dx, dy) = (x as f64 - shift.0, y as f64 - shift.1);
                 let (sx, sy) = (c * dx + s * dy, -s * dx + c * dy);
-                let v: f64 = blobs
+                let smooth: f64 = blobs
                     .iter()
                     .map(|&(bx, by, r, a)| {
                         a * (-((sx - bx).powi(2) + (sy - by).powi(2)) / (2.0 * r * r)).exp()
                     })
                     .sum();
-                px.push((128.0 + v).clamp(0.0, 255.0) as u8);
+                let edged: f64 = boxes
+                    .iter()
+                    .filter(|&&(bx, by, r, _)| (sx - bx).abs() < r && (sy - by).abs() < r)
+                    .map(|b| b.3)
+                    .sum();
+                px.push((128.0 + smooth + edged).clamp(0.0, 255.0) as u8);
             }
         }
         Frame::new(0, w, h, Pixels::Gray8(px)).unwrap()
+    }
+
+    /// Mean distance of the four frame corners mapped by `m` and by the true motion.
+    pub(crate) fn corner_error(
+        m: &super::Affine,
+        shift: (f64, f64),
+        theta: f64,
+        w: f64,
+        h: f64,
+    ) -> f64 {
+        let (s, c) = theta.sin_cos();
+        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .iter()
+            .map(|&(x, y)| {
+                let want = (c * x - s * y + shift.0, s * x + c * y + shift.1);
+                let got = super::robust::apply(m, (x, y));
+                (got.0 - want.0).hypot(got.1 - want.1)
+            })
+            .sum::<f64>()
+            / 4.0
     }
 }

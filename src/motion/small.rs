@@ -2,7 +2,7 @@
 //! of its warps back to full resolution.
 
 use super::Affine;
-use crate::core::Frame;
+use crate::core::{Detection, Frame};
 
 /// A downscaled grey frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,6 +44,38 @@ impl Small {
             data,
             block,
         }
+    }
+
+    /// Pixels where features may be taken: not on a detection (a moving object), not in a
+    /// `border` share of the image on each side, as boxmot masks them.
+    pub fn feature_mask(&self, border: f64, detections: &[Detection]) -> Vec<bool> {
+        let (w, h) = (self.width, self.height);
+        let k = self.block as f64;
+        let (bx, by) = (
+            (w as f64 * border).ceil() as usize,
+            (h as f64 * border).ceil() as usize,
+        );
+        let mut allowed = vec![false; w * h];
+        for y in by..h.saturating_sub(by) {
+            for x in bx..w.saturating_sub(bx) {
+                allowed[y * w + x] = true;
+            }
+        }
+        for d in detections {
+            let b = &d.bbox;
+            if !b.is_valid() {
+                continue;
+            }
+            // Small pixel i covers full pixels [k i, k (i + 1)).
+            let lo = |v: f64, n: usize| ((v / k).floor().max(0.0) as usize).min(n);
+            let hi = |v: f64, n: usize| ((v / k).ceil().max(0.0) as usize).min(n);
+            let (x0, x1) = (lo(b.x, w), hi(b.x + b.w, w));
+            let (y0, y1) = (lo(b.y, h), hi(b.y + b.h, h));
+            for y in y0..y1 {
+                allowed[y * w + x0..y * w + x1].fill(false);
+            }
+        }
+        allowed
     }
 
     pub fn at(&self, x: usize, y: usize) -> f32 {

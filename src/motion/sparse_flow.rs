@@ -11,9 +11,10 @@
 //! No crate offers the three steps together with OpenCV's conventions; `benchmarks/gmc_parity.py`
 //! checks this one against OpenCV.
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::robust::{self, Pair, RansacParams, Rejection, Similarity};
 use super::small::{Small, to_full_resolution};
 use super::{Affine, MotionCompensator};
 use crate::core::{Detection, Frame};
@@ -34,9 +35,7 @@ pub struct SparseFlowParams {
     /// for grey values in 0..1 and per-pixel gradients: OpenCV's `minEigThreshold` 1e-4 is in
     /// its fixed-point units (8-bit values, unnormalised Scharr, / 2^20), 63.5x these.
     pub min_eigen: f32,
-    pub ransac_threshold: f64,
-    pub ransac_iterations: usize,
-    pub confidence: f64,
+    pub ransac: RansacParams,
     /// Share of the frame on each side where corners are not taken.
     pub border: f64,
 }
@@ -54,36 +53,8 @@ impl Default for SparseFlowParams {
             max_iterations: 30,
             eps: 0.01,
             min_eigen: 1e-4 / 63.5,
-            ransac_threshold: 3.0,
-            ransac_iterations: 2000,
-            confidence: 0.99,
+            ransac: RansacParams::default(),
             border: 0.02,
-        }
-    }
-}
-
-/// Why an estimate was rejected (the pipeline then uses the identity).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Rejection {
-    NoPrevious,
-    /// Fewer than five corners (a flat sky).
-    Textureless,
-    /// Fewer than five corners tracked (a cut, heavy blur).
-    Untracked,
-    /// Fewer than half of the tracked corners, or fewer than four, agree on one motion.
-    Inconsistent,
-    /// A quarter of the frame or more than ~6 degrees between consecutive frames.
-    Implausible,
-}
-
-impl Rejection {
-    pub fn name(self) -> &'static str {
-        match self {
-            Rejection::NoPrevious => "no_previous_frame",
-            Rejection::Textureless => "textureless",
-            Rejection::Untracked => "untracked",
-            Rejection::Inconsistent => "inconsistent",
-            Rejection::Implausible => "implausible",
         }
     }
 }
@@ -478,109 +449,6 @@ fn track(
         .collect()
 }
 
-/// A corner in the previous frame and where it was tracked to.
-type Pair = ((f64, f64), (f64, f64));
-
-/// The similarity `[[a, -b, tx], [b, a, ty]]` through two point pairs.
-fn similarity_from_two(p: [(f64, f64); 2], q: [(f64, f64); 2]) -> Option<Affine> {
-    let (dpx, dpy) = (p[1].0 - p[0].0, p[1].1 - p[0].1);
-    let (dqx, dqy) = (q[1].0 - q[0].0, q[1].1 - q[0].1);
-    let n = dpx * dpx + dpy * dpy;
-    if n < 1e-9 {
-        return None;
-    }
-    // (a + ib) = dq / dp in complex numbers.
-    let a = (dqx * dpx + dqy * dpy) / n;
-    let b = (dqy * dpx - dqx * dpy) / n;
-    let tx = q[0].0 - (a * p[0].0 - b * p[0].1);
-    let ty = q[0].1 - (b * p[0].0 + a * p[0].1);
-    Some([[a, -b, tx], [b, a, ty]])
-}
-
-/// The least-squares similarity of the pairs (linear in a, b, tx, ty).
-fn similarity_least_squares(pairs: &[Pair]) -> Option<Affine> {
-    let n = pairs.len() as f64;
-    if pairs.len() < 2 {
-        return None;
-    }
-    let (mut px, mut py, mut qx, mut qy) = (0.0, 0.0, 0.0, 0.0);
-    for &((x, y), (u, v)) in pairs {
-        px += x;
-        py += y;
-        qx += u;
-        qy += v;
-    }
-    let (px, py, qx, qy) = (px / n, py / n, qx / n, qy / n);
-    let (mut sa, mut sb, mut ss) = (0.0, 0.0, 0.0);
-    for &((x, y), (u, v)) in pairs {
-        let (x, y, u, v) = (x - px, y - py, u - qx, v - qy);
-        sa += x * u + y * v;
-        sb += x * v - y * u;
-        ss += x * x + y * y;
-    }
-    if ss < 1e-9 {
-        return None;
-    }
-    let (a, b) = (sa / ss, sb / ss);
-    Some([
-        [a, -b, qx - (a * px - b * py)],
-        [b, a, qy - (b * px + a * py)],
-    ])
-}
-
-fn apply(m: &Affine, (x, y): (f64, f64)) -> (f64, f64) {
-    (
-        m[0][0] * x + m[0][1] * y + m[0][2],
-        m[1][0] * x + m[1][1] * y + m[1][2],
-    )
-}
-
-/// RANSAC over two-point similarities, then the least-squares fit on the best one's inliers;
-/// the fit and its inlier count.
-fn ransac(pairs: &[Pair], p: &SparseFlowParams, rng: &mut ChaCha8Rng) -> Option<(Affine, usize)> {
-    let inliers_of = |m: &Affine| -> Vec<Pair> {
-        pairs
-            .iter()
-            .copied()
-            .filter(|&(a, b)| {
-                let (x, y) = apply(m, a);
-                (x - b.0).hypot(y - b.1) < p.ransac_threshold
-            })
-            .collect()
-    };
-    let mut best: Option<(Affine, usize)> = None;
-    let mut needed = p.ransac_iterations;
-    let mut i = 0;
-    while i < needed.min(p.ransac_iterations) {
-        i += 1;
-        let k0 = rng.random_range(0..pairs.len());
-        let k1 = rng.random_range(0..pairs.len());
-        if k0 == k1 {
-            continue;
-        }
-        let Some(m) = similarity_from_two([pairs[k0].0, pairs[k1].0], [pairs[k0].1, pairs[k1].1])
-        else {
-            continue;
-        };
-        let count = inliers_of(&m).len();
-        if best.is_none_or(|(_, c)| count > c) {
-            best = Some((m, count));
-            // Adaptive stop: enough samples to have drawn two inliers with `confidence`.
-            let w = count as f64 / pairs.len() as f64;
-            let miss = 1.0 - w * w;
-            if miss <= f64::EPSILON {
-                break;
-            }
-            needed = ((1.0 - p.confidence).ln() / miss.ln()).ceil().max(1.0) as usize;
-        }
-    }
-    let (m, _) = best?;
-    let inliers = inliers_of(&m);
-    let refit = similarity_least_squares(&inliers)?;
-    let count = inliers_of(&refit).len();
-    Some((refit, count))
-}
-
 /// What is kept of the previous frame.
 #[derive(Debug, Clone)]
 struct Previous {
@@ -610,38 +478,6 @@ impl SparseFlow {
         self.last_rejection
     }
 
-    /// Pixels of the working image where corners may be taken: not on a detection, not in the
-    /// border.
-    fn allowed(&self, small: &Small, detections: &[Detection]) -> Vec<bool> {
-        let (w, h) = (small.width, small.height);
-        let k = small.block as f64;
-        let (bx, by) = (
-            (w as f64 * self.params.border).ceil() as usize,
-            (h as f64 * self.params.border).ceil() as usize,
-        );
-        let mut allowed = vec![false; w * h];
-        for y in by..h.saturating_sub(by) {
-            for x in bx..w.saturating_sub(bx) {
-                allowed[y * w + x] = true;
-            }
-        }
-        for d in detections {
-            let b = &d.bbox;
-            if !b.is_valid() {
-                continue;
-            }
-            // Small pixel i covers full pixels [k i, k (i + 1)).
-            let lo = |v: f64, n: usize| ((v / k).floor().max(0.0) as usize).min(n);
-            let hi = |v: f64, n: usize| ((v / k).ceil().max(0.0) as usize).min(n);
-            let (x0, x1) = (lo(b.x, w), hi(b.x + b.w, w));
-            let (y0, y1) = (lo(b.y, h), hi(b.y + b.h, h));
-            for y in y0..y1 {
-                allowed[y * w + x0..y * w + x1].fill(false);
-            }
-        }
-        allowed
-    }
-
     fn estimate_from(&self, prev: &Previous, current: &[Level]) -> Result<Affine, Rejection> {
         if prev.corners.len() < 5 {
             return Err(Rejection::Textureless);
@@ -664,20 +500,13 @@ impl SparseFlow {
         }
         // Seeded per call: the same frames give the same estimate.
         let mut rng = ChaCha8Rng::seed_from_u64(pairs.len() as u64);
-        let (m, inliers) = ransac(&pairs, &self.params, &mut rng).ok_or(Rejection::Inconsistent)?;
-        if inliers < 4 || 2 * inliers < pairs.len() {
+        let (Similarity(m), inliers) =
+            robust::ransac::<Similarity>(&pairs, &self.params.ransac, &mut rng)
+                .ok_or(Rejection::Inconsistent)?;
+        if inliers.len() < 4 || 2 * inliers.len() < pairs.len() {
             return Err(Rejection::Inconsistent);
         }
-        let scale = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs().sqrt();
-        let rotation = m[1][0].atan2(m[0][0]);
-        let (w, h) = (current[0].width, current[0].height);
-        let max_shift = w.min(h) as f64 * 0.25;
-        if rotation.abs() > 0.1
-            || !(0.9..=1.1).contains(&scale)
-            || m[0][2].hypot(m[1][2]) > max_shift
-        {
-            return Err(Rejection::Implausible);
-        }
+        robust::plausible(&m, current[0].width, current[0].height)?;
         Ok(to_full_resolution(&m, prev.block))
     }
 }
@@ -689,7 +518,7 @@ impl MotionCompensator for SparseFlow {
             return None;
         };
         let small = Small::of(frame, self.params.scale, self.params.min_side);
-        let allowed = self.allowed(&small, detections);
+        let allowed = small.feature_mask(self.params.border, detections);
         let pyr = pyramid(
             Level::from_small(&small),
             self.params.levels,
@@ -732,20 +561,7 @@ impl MotionCompensator for SparseFlow {
 mod tests {
     use super::*;
     use crate::core::{BBox, Pixels};
-    use crate::motion::test_scenes::scene_frame;
-
-    fn corner_error(m: &Affine, shift: (f64, f64), theta: f64, w: f64, h: f64) -> f64 {
-        let (s, c) = theta.sin_cos();
-        [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
-            .iter()
-            .map(|&(x, y)| {
-                let want = (c * x - s * y + shift.0, s * x + c * y + shift.1);
-                let got = apply(m, (x, y));
-                (got.0 - want.0).hypot(got.1 - want.1)
-            })
-            .sum::<f64>()
-            / 4.0
-    }
+    use crate::motion::test_scenes::{corner_error, scene_frame};
 
     #[test]
     fn recovers_known_camera_motions_at_full_resolution() {
@@ -787,7 +603,7 @@ mod tests {
         let small = Small::of(&frame, gmc.params.scale, gmc.params.min_side);
         assert_eq!(small.block, 2, "320x256 is worked at 160x128");
         let det = Detection::new(BBox::from_xywh(100.0, 60.0, 41.0, 30.0), 0.9, 0);
-        let allowed = gmc.allowed(&small, &[det]);
+        let allowed = small.feature_mask(gmc.params.border, &[det]);
         let level = Level::from_small(&small);
         let found = corners(&level, &allowed, &gmc.params);
         assert!(found.len() > 20, "{} corners", found.len());
@@ -802,22 +618,5 @@ mod tests {
                 "{x},{y}"
             );
         }
-    }
-
-    #[test]
-    fn the_two_point_and_least_squares_similarities_are_exact_on_exact_pairs() {
-        let m: Affine = [[0.99, -0.05, 3.0], [0.05, 0.99, -2.0]];
-        let pts = [(10.0, 20.0), (40.0, 5.0), (70.0, 60.0), (15.0, 90.0)];
-        let pairs: Vec<_> = pts.iter().map(|&p| (p, apply(&m, p))).collect();
-        let two = similarity_from_two([pairs[0].0, pairs[1].0], [pairs[0].1, pairs[1].1]).unwrap();
-        let ls = similarity_least_squares(&pairs).unwrap();
-        for fit in [two, ls] {
-            for r in 0..2 {
-                for c in 0..3 {
-                    assert!((fit[r][c] - m[r][c]).abs() < 1e-9, "{fit:?}");
-                }
-            }
-        }
-        assert!(similarity_from_two([(1.0, 1.0), (1.0, 1.0)], [(0.0, 0.0), (2.0, 2.0)]).is_none());
     }
 }

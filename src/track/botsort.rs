@@ -99,11 +99,16 @@ mod tests {
         let set = |v: &str| Config::load(None, &[format!("botsort.gmc_method=\"{v}\"")]);
         assert_eq!(set("none").unwrap().botsort.gmc_method, GmcMethod::None);
         assert_eq!(set("ecc").unwrap().botsort.gmc_method, GmcMethod::Ecc);
+        assert_eq!(set("orb").unwrap().botsort.gmc_method, GmcMethod::Orb);
+        assert_eq!(
+            set("orb_adalam").unwrap().botsort.gmc_method,
+            GmcMethod::OrbAdalam
+        );
     }
 
     #[test]
     fn unknown_gmc_method_is_a_config_error() {
-        let err = Config::load(None, &["botsort.gmc_method=\"orb\"".into()])
+        let err = Config::load(None, &["botsort.gmc_method=\"lightglue\"".into()])
             .unwrap_err()
             .to_string();
         assert!(err.contains("gmc_method") && err.contains("none"), "{err}");

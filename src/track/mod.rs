@@ -248,7 +248,7 @@ pub const REGISTRY: &[TrackerEntry] = &[
         single_target: false,
         needs_pixels: false,
         build: |c, _, s| Ok(Box::new(oada::new(c.oada, s.frame_rate))),
-        motion: no_motion,
+        motion: |c| c.oada.gmc_method,
         appearance: |c| c.oada.with_reid,
     },
     TrackerEntry {

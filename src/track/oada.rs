@@ -7,15 +7,18 @@
 //! does not say how it combines the two).
 //!
 //! GLOA publishes no reference code or thresholds that we could check, so the thresholds default
-//! to ByteTrack's (and are documented as such in `config/default.toml`).
+//! to ByteTrack's (and are documented as such in `config/default.toml`). GLOA compensates no
+//! camera motion; `gmc_method` (off by default) warps the tracks as BoT-SORT's do.
 
 use super::byte::{AppearanceGate, ByteTracker, ByteVariant, byte_config};
 use super::cost::Similarity;
 use super::kalman::{BoxModel, Nsa};
+use crate::motion::GmcMethod;
 
 byte_config! {
     /// `[oada]` in the config.
     pub struct OadaConfig {
+        pub gmc_method: GmcMethod,
         pub asso_func: Similarity,
         pub nsa: bool,
         pub with_reid: bool,
