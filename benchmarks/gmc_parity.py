@@ -11,9 +11,13 @@
 2. Real consecutive frames (the camera pans and tilts in many videos): the two estimates of the
    same pair are compared (mean corner distance between them), and each one's time.
 
-    training/.venv/bin/python benchmarks/gmc_parity.py [--method ecc|sparseOptFlow] [--pairs 40] [--seed 0] [--json FILE]
+    training/.venv/bin/python benchmarks/gmc_parity.py [--method ecc|sparseOptFlow|orb|orb_adalam]
+        [--warp euclidean|affine|homography] [--blur SIGMA] [--pairs 40] [--seed 0] [--json FILE]
 
-Needs opencv-python-headless and numpy (training/requirements.txt); reads ../shared/data/ir-drone/train.
+For `orb` the reference is boxmot's ORB CMC, for `orb_adalam` DC-MOT's: OpenCV's ORB, kornia's
+AdaLAM and findHomography (3 px); both at the working size ours uses (downscale 2).
+Needs opencv-python-headless, numpy, torch and kornia (the training venv, training/README.md); reads
+../shared/data/ir-drone/train.
 """
 import argparse
 import json
@@ -73,7 +77,99 @@ def opencv_sparse(prev, curr, downscale=2):
     return m.astype(np.float64), ms
 
 
-OPENCV = {"ecc": opencv_ecc, "sparseOptFlow": opencv_sparse}
+def _orb_features(img):
+    """boxmot's ORB CMC features: FAST (threshold 20) corners described by ORB_create()."""
+    kp = cv2.FastFeatureDetector_create(threshold=20).detect(img, None)
+    return cv2.ORB_create().compute(img, kp)
+
+
+def opencv_orb(prev, curr, downscale=2):
+    """boxmot's `ORB` CMC (FAST 20, ORB descriptors, BFMatcher Hamming 2-NN, ratio 0.9, a
+    quarter-frame gate, mean + 2.5 std, estimateAffinePartial2D with RANSAC), run at the working
+    size ours uses (320x256 at downscale 2; boxmot's scale 0.15 would leave 48x38)."""
+    h, w = prev.shape
+    a = cv2.resize(prev, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
+    b = cv2.resize(curr, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
+    t = time.perf_counter()
+    k1, d1 = _orb_features(a)
+    k2, d2 = _orb_features(b)
+    if d1 is None or d2 is None or len(k1) < 4 or len(k2) < 4:
+        return None, (time.perf_counter() - t) * 1e3
+    knn = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(d1, d2, k=2)
+    gate = 0.25 * np.array([a.shape[1], a.shape[0]])
+    good, disp = [], []
+    for pair in knn:
+        if len(pair) != 2 or pair[0].distance >= 0.9 * pair[1].distance:
+            continue
+        d = np.array(k1[pair[0].queryIdx].pt) - np.array(k2[pair[0].trainIdx].pt)
+        if np.all(np.abs(d) < gate):
+            good.append(pair[0])
+            disp.append(d)
+    if len(good) < 4:
+        return None, (time.perf_counter() - t) * 1e3
+    disp = np.array(disp)
+    keep = np.all((disp - disp.mean(0)) < 2.5 * (disp.std(0) + 1e-6), axis=1)
+    good = [m for m, k in zip(good, keep) if k]
+    if len(good) < 4:
+        return None, (time.perf_counter() - t) * 1e3
+    src = np.float32([k1[m.queryIdx].pt for m in good])
+    dst = np.float32([k2[m.trainIdx].pt for m in good])
+    m, _ = cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC)
+    ms = (time.perf_counter() - t) * 1e3
+    if m is None:
+        return None, ms
+    return _to_full(m.astype(np.float64), downscale), ms
+
+
+def opencv_orb_adalam(prev, curr, downscale=2):
+    """DC-MOT's GMC: the same ORB features, matches filtered by AdaLAM (kornia's
+    `match_adalam`, the reference implementation, on the Hamming distance matrix), then
+    findHomography with RANSAC and a 3 px reprojection threshold; returns the 3x3 homography."""
+    import kornia.feature as KF
+    import torch
+
+    h, w = prev.shape
+    a = cv2.resize(prev, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
+    b = cv2.resize(curr, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
+    t = time.perf_counter()
+    k1, d1 = _orb_features(a)
+    k2, d2 = _orb_features(b)
+    if d1 is None or d2 is None or len(k1) < 4 or len(k2) < 4:
+        return None, (time.perf_counter() - t) * 1e3
+    bits = lambda d: torch.from_numpy(np.unpackbits(d, axis=1).astype(np.float32))
+    b1, b2 = bits(d1), bits(d2)
+    dm = torch.cdist(b1, b2, p=1)  # Hamming distance
+
+    def lafs(kp):
+        c = torch.tensor([k.pt for k in kp], dtype=torch.float32)[None]
+        s = torch.tensor([k.size for k in kp], dtype=torch.float32)[None, :, None, None]
+        o = torch.tensor([k.angle for k in kp], dtype=torch.float32)[None, :, None]
+        return KF.laf_from_center_scale_ori(c, s, o)
+
+    _, idx = KF.match_adalam(b1, b2, lafs(k1), lafs(k2), hw1=a.shape, hw2=b.shape, dm=dm)
+    idx = idx.numpy()
+    if len(idx) < 4:
+        return None, (time.perf_counter() - t) * 1e3
+    src = np.float32([k1[i].pt for i in idx[:, 0]])
+    dst = np.float32([k2[j].pt for j in idx[:, 1]])
+    hm, _ = cv2.findHomography(src, dst, cv2.RANSAC, 3.0)
+    ms = (time.perf_counter() - t) * 1e3
+    if hm is None:
+        return None, ms
+    scale = np.diag([downscale, downscale, 1.0])
+    return scale @ hm @ np.linalg.inv(scale), ms
+
+
+def _to_full(m, downscale):
+    """A warp of images downscaled by cv2.resize (INTER_AREA, pixel centres at (k + 0.5)/s - 0.5)
+    in full-resolution pixels."""
+    s = np.diag([downscale, downscale, 1.0])
+    o = np.array([[1, 0, (downscale - 1) / 2], [0, 1, (downscale - 1) / 2], [0, 0, 1]])
+    full = o @ s @ np.vstack([m, [0, 0, 1]]) @ np.linalg.inv(s) @ np.linalg.inv(o)
+    return full[:2]
+
+
+OPENCV = {"ecc": opencv_ecc, "sparseOptFlow": opencv_sparse, "orb": opencv_orb, "orb_adalam": opencv_orb_adalam}
 METHOD = "ecc"
 
 
@@ -85,8 +181,15 @@ def ours(prev_png, curr_png):
 
 
 def corner_error(m, truth, w, h):
+    """Mean distance of the four frame corners mapped by two warps (2x3 affine or 3x3)."""
     corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], dtype=np.float64).T
-    return float(np.mean(np.linalg.norm(m @ corners - truth @ corners, axis=0)))
+
+    def mapped(x):
+        x = np.vstack([x, [0, 0, 1]]) if x.shape == (2, 3) else x
+        p = x @ corners
+        return p[:2] / p[2]
+
+    return float(np.mean(np.linalg.norm(mapped(m) - mapped(truth), axis=0)))
 
 
 def frames(video, idx):
@@ -115,6 +218,10 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--method", choices=sorted(OPENCV), default="ecc")
+    ap.add_argument("--warp", choices=["euclidean", "affine", "homography"], default="euclidean",
+                    help="the known warps: Euclidean (rotation <= 1 degree, shift <= 12 px), plus up to "
+                         "1%% shear/scale (affine), plus perspective terms up to 2e-5 (homography)")
+    ap.add_argument("--blur", type=float, default=0.0, help="Gaussian blur sigma (px) of the warped frame")
     a = ap.parse_args()
     global METHOD
     METHOD = a.method
@@ -140,8 +247,14 @@ def main():
             theta = np.deg2rad(rng.uniform(-1, 1))
             shift = rng.uniform(-12, 12, size=2)
             c, s = np.cos(theta), np.sin(theta)
-            truth = np.array([[c, -s, shift[0]], [s, c, shift[1]]])
-            warped = cv2.warpAffine(f0, truth, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+            truth = np.array([[c, -s, shift[0]], [s, c, shift[1]], [0, 0, 1]])
+            if a.warp in ("affine", "homography"):
+                truth[:2, :2] += rng.uniform(-0.01, 0.01, size=(2, 2))
+            if a.warp == "homography":
+                truth[2, :2] = rng.uniform(-2e-5, 2e-5, size=2)
+            warped = cv2.warpPerspective(f0, truth, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+            if a.blur > 0:
+                warped = cv2.GaussianBlur(warped, (0, 0), a.blur)
             warped = np.clip(warped + rng.normal(0, 2, warped.shape), 0, 255).astype(np.uint8)
             p0, p1, pw = (f"{tmp}/{k}_{x}.png" for x in ("a", "b", "w"))
             cv2.imwrite(p0, f0)
@@ -179,6 +292,8 @@ def main():
         "real_ms": {"ours": summary(real["ours_ms"]), "opencv": summary(real["opencv_ms"])},
         "pairs": a.pairs,
         "method": a.method,
+        "warp": a.warp,
+        "blur": a.blur,
     }
     print(json.dumps(result, indent=1))
     if a.json:

@@ -6,7 +6,7 @@ For every labelled object of every val video of ir-drone and every pair of conse
 (no compensation), or moved by the camera motion `uavtrack gmc --video` estimated for frame t
 (centre through the warp, size by its scale). Reported: the share of predictions that overlap
 the object's box at t (IoU > 0) and their mean IoU, over all pairs and over the pairs where the
-camera moves (either estimator's shift > 2 px: the pan/tilt unit slewing). Labels, not
+camera moves (ECC's or sparseOptFlow's shift > 2 px: the pan/tilt unit slewing). Labels, not
 detections, are the "next box", so the detector's misses do not blur the figure.
 
     python3 benchmarks/gmc_slew.py [--split val] [--out benchmarks/results/gmc-slew-val.json]
@@ -20,8 +20,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release" / "uavtrack"
-METHODS = ["ecc", "sparseOptFlow"]
+METHODS = ["ecc", "sparseOptFlow", "orb", "orb_adalam"]
 MOVING_PX = 2.0
+MOVING_BY = ("ecc", "sparseOptFlow")
 
 
 def iou(a, b):
@@ -67,7 +68,10 @@ def main():
             rejected[m] += sum(e["warp"] is None for e in est[m][1:])
         for t in range(1, min(len(objects), *(len(est[m]) for m in METHODS))):
             warps = {m: est[m][t]["warp"] for m in METHODS}
-            shifts = [abs(w[0][2]) + abs(w[1][2]) if w else 0.0 for w in warps.values()]
+            # The frames the camera moves are found by the two dense estimators, which agree to
+            # 0.01 px with OpenCV on real pairs; the feature-matching ones are only scored.
+            shifts = [abs(w[0][2]) + abs(w[1][2]) if w else 0.0
+                      for m, w in warps.items() if m in MOVING_BY]
             moving = max(shifts) > MOVING_PX
             frames_total += 1
             frames_moving += moving

@@ -92,6 +92,13 @@ def main():
              ("botsort", [REID, EMBEDDER]), ("botsort", AT_025["botsort"] + [REID, EMBEDDER]),
              ("strongsort", AT_025["strongsort"] + [EMBEDDER]),
              ("deepsort", AT_025["deepsort"] + [EMBEDDER])]
+    # The feature-matching compensations (boxmot's ORB, DC-MOT's AdaLAM-filtered ORB): BoT-SORT
+    # with each, DeepSORT with DC-MOT's, and OADA (which has none in GLOA) with each of the
+    # four, alone and with its Re-ID stage.
+    runs += [("botsort", AT_025["botsort"] + [f'botsort.gmc_method="{m}"']) for m in ("orb", "orb_adalam")]
+    runs += [("deepsort", AT_025["deepsort"] + ['deepsort.gmc_method="orb_adalam"'])]
+    runs += [("oada", [f'oada.gmc_method="{m}"']) for m in ("ecc", "sparseOptFlow", "orb", "orb_adalam")]
+    runs += [("oada", ["oada.with_reid=true", 'oada.gmc_method="sparseOptFlow"'])]
     for i, (t, sets) in enumerate(runs):
         if t not in a.trackers.split(","):
             continue
