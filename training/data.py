@@ -40,13 +40,20 @@ SHARED = Path(os.environ.get("UAVTRACK_SHARED", HERE.parent.parent / "shared"))
 if not SHARED.exists():  # worktrees live at /work/wt/NAME, shared/ at /work/shared
     SHARED = Path("/work/shared")
 # name -> the size frames are cached (and the model trained) at
-DATASETS = {"ir-drone": (320, 256), "rgb-drone": (320, 256)}
+DATASETS = {"ir-drone": (320, 256), "rgb-drone": (320, 256), "rgb-drone-480": (480, 384)}
+# a dataset cached at another size than its source's usual one -> its folder under ../shared/data
+SOURCES = {"rgb-drone-480": "rgb-drone"}
 DEFAULT_DATASET = "ir-drone"
 CACHE = HERE / ".cache"
 
 
+def source(dataset: str) -> str:
+    """The ../shared/data folder a dataset is cached from."""
+    return SOURCES.get(dataset, dataset)
+
+
 def data_dir(dataset: str) -> Path:
-    return SHARED / "data" / dataset
+    return SHARED / "data" / source(dataset)
 
 
 def decode_gray(path: Path, width: int, height: int) -> np.ndarray:

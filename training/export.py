@@ -22,7 +22,7 @@ import onnxruntime as ort
 import torch
 
 from activation_output import add_activation_output
-from data import CLASSES, DEFAULT_DATASET, HISTORY, FrameSet, letterbox
+from data import CLASSES, DEFAULT_DATASET, HISTORY, FrameSet, letterbox, source
 from model import MAX_STRIDE, Export, fuse_space_to_depth, load
 
 DESCRIPTIONS = {
@@ -83,7 +83,7 @@ def main():
     names = {i: c for i, c in enumerate(CLASSES)}
     for k, v in {"names": str(names), "stride": str(MAX_STRIDE), "imgsz": "[256, 320]",
                  "task": "detect", "history": str(HISTORY),
-                 "box_bias": f"{a.box_bias[0]:.3f},{a.box_bias[1]:.3f}", "description": DESCRIPTIONS[dataset],
+                 "box_bias": f"{a.box_bias[0]:.3f},{a.box_bias[1]:.3f}", "description": DESCRIPTIONS[source(dataset)],
                  "license": "MIT OR Apache-2.0"}.items():
         p = m.metadata_props.add()
         p.key, p.value = k, v

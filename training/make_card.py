@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from data import CLASSES, HISTORY
+from data import CLASSES, HISTORY, source
 from model import MAX_STRIDE, load, n_params
 from model_flops import macs
 
@@ -75,7 +75,7 @@ def main():
     ck = torch.load(a.ckpt, map_location="cpu", weights_only=False)
     state, arch = ck["state"], ck.get("arch", {})
     dataset = arch.get("dataset", "ir-drone")
-    sensor = SENSORS[dataset]
+    sensor = SENSORS[source(dataset)]
     first = state["sittings"][0]
     bias = json.loads(a.box_bias.read_text())
     evals = {s: json.loads(p.read_text()) for s, p in pairs(a.eval).items()}
