@@ -3,6 +3,8 @@
 # on its held-out videos, `uavtrack eval detect` on those detections (train-only figures, for
 # choosing between training recipes without looking at val):
 #   bash training/heldout_eval.sh checkpoints/uavdet_ir_fold0_hard.pt runs/fold0_hard ../benchmarks/results/fold0-held-out.txt
+# DATASET=rgb-drone takes the visible-light videos and uavdet_rgb's card; SIZE=WxH sets the card's
+# native size (the input the model was trained for, e.g. 480x384 for a rgb-drone-480 model).
 # Writes RUN/raw.onnx, RUN/heldout-dets-raw/, RUN/heldout-eval.json (score >= detector.score_thresh);
 # with INSAMPLE=1 also RUN/insample-dets-raw/: the first 30 train drone videos it trained on
 # (what finalize.sh fits the size offset on; ../benchmarks/box_bias_cv.py compares the two).
@@ -12,10 +14,16 @@ CKPT=$1
 RUN=$2
 LIST=$3
 SHARED=${UAVTRACK_SHARED:-../../shared}
-TRAIN="$SHARED/data/ir-drone/train"
+DATASET=${DATASET:-ir-drone}
+TRAIN="$SHARED/data/$DATASET/train"
+CARD=../models/uavdet_ir.toml
+[ "$DATASET" = rgb-drone ] && CARD=../models/uavdet_rgb.toml
 export OMP_NUM_THREADS=1
 mkdir -p "$RUN"
-cp ../models/uavdet_ir.toml "$RUN/raw.toml"
+cp "$CARD" "$RUN/raw.toml"
+if [ -n "${SIZE:-}" ]; then
+  sed -i "s/^native_size = .*/native_size = \"$SIZE\"/" "$RUN/raw.toml"
+fi
 if [ ! -f "$RUN/raw.onnx" ]; then
   .venv/bin/python export.py "$CKPT" "$RUN/raw.onnx" 2>&1 | grep -v -i warn
 fi
