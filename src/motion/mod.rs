@@ -178,3 +178,44 @@ pub(crate) mod test_scenes {
             / 4.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{BBox, Pixels};
+
+    /// Frames a client can send (1x1, thin strips, odd sizes, smaller than a feature patch),
+    /// with boxes outside them: every estimator answers, none panics.
+    #[test]
+    fn every_estimator_survives_tiny_and_odd_frames() {
+        let methods = [
+            GmcMethod::Ecc,
+            GmcMethod::SparseOptFlow,
+            GmcMethod::Orb,
+            GmcMethod::OrbAdalam,
+        ];
+        let boxes = [
+            Detection::new(BBox::from_xywh(-50.0, -50.0, 500.0, 20.0), 0.9, 0),
+            Detection::new(BBox::from_xywh(3.0, 2.0, 1.0, 1.0), 0.5, 0),
+        ];
+        for (w, h) in [(1, 1), (2, 300), (300, 3), (17, 13), (40, 33), (97, 61)] {
+            let frame = |seed: u32| {
+                let px = (0..w * h)
+                    .map(|i| ((i * 37 + seed * 11) % 251) as u8)
+                    .collect();
+                Frame::new(0, w, h, Pixels::Gray8(px)).unwrap()
+            };
+            for method in methods {
+                let mut gmc = build(method);
+                for k in 0..3 {
+                    let m = gmc.estimate(Some(&frame(k)), &boxes);
+                    assert!(
+                        m.is_none_or(|m| m.iter().flatten().all(|v| v.is_finite())),
+                        "{method:?} {w}x{h}"
+                    );
+                }
+                assert!(gmc.estimate(None, &boxes).is_none());
+            }
+        }
+    }
+}
