@@ -14,7 +14,10 @@ frame in `--every`, under each condition:
   did not need it (DC-MOT's "negative effect").
 Reported: drone AP50, AP50-95, precision and recall at the card's threshold, mean IoU.
 
-    training/.venv/bin/python benchmarks/blur_sensitivity.py [--every 10] [--json FILE]
+    training/.venv/bin/python benchmarks/blur_sensitivity.py [--every 10] [--fold 0|1] [--smoothing] [--json FILE]
+
+`--smoothing` runs isotropic Gaussian smoothing of sharp frames instead (does smoothing help the
+detector, as the blur rows suggest?); `--fold 1` the fold-1 detector on its own held-out videos.
 
 Needs the training venv (torch, onnxruntime, opencv) and the ir-drone train cache (data.py).
 """
@@ -53,9 +56,9 @@ def richardson_lucy(img, psf, iterations):
 class Degraded(FrameSet):
     """The cached frames, blurred and/or restored as a condition says, on the fly."""
 
-    def __init__(self, blur, restore, iterations):
+    def __init__(self, blur, restore, iterations, sigma=0.0):
         super().__init__("train")
-        self.blur, self.restore, self.iterations = blur, restore, iterations
+        self.blur, self.restore, self.iterations, self.sigma = blur, restore, iterations, sigma
 
     def stack(self, i, gap=1, aligned=False, still=False):
         s = super().stack(i, gap, aligned, still).astype(np.float32)
@@ -66,6 +69,8 @@ class Degraded(FrameSet):
                 f = cv2.filter2D(f, -1, motion_psf(self.blur), borderType=cv2.BORDER_REFLECT)
             if self.restore:
                 f = richardson_lucy(f, motion_psf(self.restore), self.iterations)
+            if self.sigma:
+                f = cv2.GaussianBlur(f, (0, 0), self.sigma, borderType=cv2.BORDER_REFLECT)
             out.append(f)
         return np.clip(np.stack(out, -1), 0, 255).astype(np.uint8)
 
@@ -92,22 +97,29 @@ def main():
     ap.add_argument("--every", type=int, default=10)
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--smoothing", action="store_true",
+                    help="instead: isotropic Gaussian smoothing (sigma 0.7, 1, 1.5, 2) of sharp frames")
+    ap.add_argument("--fold", type=int, default=0, choices=[0, 1],
+                    help="the cross-validation detector and its held-out videos")
     a = ap.parse_args()
-    onnx_path = ROOT / "training" / "runs" / "v3_fold0" / "raw.onnx"
+    onnx_path = ROOT / "training" / "runs" / f"v3_fold{a.fold}" / "raw.onnx"
     if not onnx_path.exists():
-        subprocess.run([sys.executable, "export.py", "checkpoints/uavdet_ir_v3_fold0.pt", str(onnx_path)],
+        onnx_path.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run([sys.executable, "export.py", f"checkpoints/uavdet_ir_v3_fold{a.fold}.pt", str(onnx_path)],
                        cwd=ROOT / "training", check=True, capture_output=True)
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
     sess = ort.InferenceSession(str(onnx_path), so, providers=["CPUExecutionProvider"])
-    videos = (ROOT / "benchmarks" / "results" / "fold0-held-out.txt").read_text().split()
-    conditions = [("sharp", 0, 0), ("blur 3", 3, 0), ("blur 5", 5, 0), ("blur 9", 9, 0),
-                  ("blur 5 + RL", 5, 5), ("blur 9 + RL", 9, 9), ("sharp + RL 5", 0, 5)]
+    videos = (ROOT / "benchmarks" / "results" / f"fold{a.fold}-held-out.txt").read_text().split()
+    conditions = [("sharp", 0, 0, 0), ("blur 3", 3, 0, 0), ("blur 5", 5, 0, 0), ("blur 9", 9, 0, 0),
+                  ("blur 5 + RL", 5, 5, 0), ("blur 9 + RL", 9, 9, 0), ("sharp + RL 5", 0, 5, 0)]
+    if a.smoothing:
+        conditions = [("sharp", 0, 0, 0)] + [(f"gaussian sigma {g}", 0, 0, g) for g in (0.7, 1.0, 1.5, 2.0)]
     results = {}
     print("| condition | frames | drone AP50 | AP50-95 | P | R | mean IoU |")
     print("|---|---|---|---|---|---|---|")
-    for name, blur, restore in conditions:
-        frames = Subset(Degraded(blur, restore, a.iterations), videos, a.every)
+    for name, blur, restore, sigma in conditions:
+        frames = Subset(Degraded(blur, restore, a.iterations, sigma), videos, a.every)
         r = evaluate(sess, frames, 320, 256, 0.44, 0.5)
         d = r["classes"]["drone"]
         results[name] = r
