@@ -83,10 +83,9 @@ def _orb_features(img):
     return cv2.ORB_create().compute(img, kp)
 
 
-def opencv_orb(prev, curr, downscale=2):
-    """boxmot's `ORB` CMC (FAST 20, ORB descriptors, BFMatcher Hamming 2-NN, ratio 0.9, a
-    quarter-frame gate, mean + 2.5 std, estimateAffinePartial2D with RANSAC), run at the working
-    size ours uses (320x256 at downscale 2; boxmot's scale 0.15 would leave 48x38)."""
+def _orb_pair(prev, curr, downscale):
+    """Both frames downscaled (INTER_AREA) and their features, timed from after the resize:
+    ((working shape, k1, d1, k2, d2) or None when either frame has fewer than 4, start time)."""
     h, w = prev.shape
     a = cv2.resize(prev, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
     b = cv2.resize(curr, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
@@ -94,9 +93,20 @@ def opencv_orb(prev, curr, downscale=2):
     k1, d1 = _orb_features(a)
     k2, d2 = _orb_features(b)
     if d1 is None or d2 is None or len(k1) < 4 or len(k2) < 4:
+        return None, t
+    return (a.shape, k1, d1, k2, d2), t
+
+
+def opencv_orb(prev, curr, downscale=2):
+    """boxmot's `ORB` CMC (FAST 20, ORB descriptors, BFMatcher Hamming 2-NN, ratio 0.9, a
+    quarter-frame gate, mean + 2.5 std, estimateAffinePartial2D with RANSAC), run at the working
+    size ours uses (320x256 at downscale 2; boxmot's scale 0.15 would leave 48x38)."""
+    feats, t = _orb_pair(prev, curr, downscale)
+    if feats is None:
         return None, (time.perf_counter() - t) * 1e3
+    shape, k1, d1, k2, d2 = feats
     knn = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(d1, d2, k=2)
-    gate = 0.25 * np.array([a.shape[1], a.shape[0]])
+    gate = 0.25 * np.array([shape[1], shape[0]])
     good, disp = [], []
     for pair in knn:
         if len(pair) != 2 or pair[0].distance >= 0.9 * pair[1].distance:
@@ -128,14 +138,10 @@ def opencv_orb_adalam(prev, curr, downscale=2):
     import kornia.feature as KF
     import torch
 
-    h, w = prev.shape
-    a = cv2.resize(prev, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
-    b = cv2.resize(curr, (w // downscale, h // downscale), interpolation=cv2.INTER_AREA)
-    t = time.perf_counter()
-    k1, d1 = _orb_features(a)
-    k2, d2 = _orb_features(b)
-    if d1 is None or d2 is None or len(k1) < 4 or len(k2) < 4:
+    feats, t = _orb_pair(prev, curr, downscale)
+    if feats is None:
         return None, (time.perf_counter() - t) * 1e3
+    shape, k1, d1, k2, d2 = feats
     bits = lambda d: torch.from_numpy(np.unpackbits(d, axis=1).astype(np.float32))
     b1, b2 = bits(d1), bits(d2)
     dm = torch.cdist(b1, b2, p=1)  # Hamming distance
@@ -146,7 +152,7 @@ def opencv_orb_adalam(prev, curr, downscale=2):
         o = torch.tensor([k.angle for k in kp], dtype=torch.float32)[None, :, None]
         return KF.laf_from_center_scale_ori(c, s, o)
 
-    _, idx = KF.match_adalam(b1, b2, lafs(k1), lafs(k2), hw1=a.shape, hw2=b.shape, dm=dm)
+    _, idx = KF.match_adalam(b1, b2, lafs(k1), lafs(k2), hw1=shape, hw2=shape, dm=dm)
     idx = idx.numpy()
     if len(idx) < 4:
         return None, (time.perf_counter() - t) * 1e3
