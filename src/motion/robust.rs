@@ -245,10 +245,6 @@ pub trait Model: Sized + Copy {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Similarity(pub Affine);
 
-/// A full 6-degree-of-freedom affine warp.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FullAffine(pub Affine);
-
 /// A projective warp (`findHomography`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Projective(pub Homography);
@@ -265,19 +261,6 @@ impl Model for Similarity {
     }
     fn fit_least_squares(pairs: &[Pair]) -> Option<Self> {
         similarity_least_squares(pairs).map(Similarity)
-    }
-    fn residual(&self, pair: &Pair) -> f64 {
-        affine_residual(&self.0, pair)
-    }
-}
-
-impl Model for FullAffine {
-    const SAMPLE: usize = 3;
-    fn fit_minimal(sample: &[Pair]) -> Option<Self> {
-        affine_least_squares(sample).map(FullAffine)
-    }
-    fn fit_least_squares(pairs: &[Pair]) -> Option<Self> {
-        affine_least_squares(pairs).map(FullAffine)
     }
     fn residual(&self, pair: &Pair) -> f64 {
         affine_residual(&self.0, pair)
@@ -447,7 +430,7 @@ mod tests {
         let (x, y) = project(&h, (150.0, 120.0)).unwrap();
         let (u, v) = apply(&truth, (150.0, 120.0));
         assert!((x - u).hypot(y - v) < 0.5);
-        assert!(ransac::<FullAffine>(&pairs[..2], &params, &mut rng).is_none());
+        assert!(ransac::<Projective>(&pairs[..3], &params, &mut rng).is_none());
     }
 
     #[test]
