@@ -69,6 +69,8 @@ def main():
     ap.add_argument("--conf", type=float, default=0.25)
     ap.add_argument("--native-size", default="320x256",
                     help="the size the model runs at when none is asked for (chosen on train)")
+    ap.add_argument("--smooth-sigma", type=float, default=0.0,
+                    help="input.smooth_sigma: Gaussian smoothing before the model (chosen on train)")
     ap.add_argument("--notes", default="")
     a = ap.parse_args()
 
@@ -115,6 +117,8 @@ def main():
     L.append(f"stride = {MAX_STRIDE}  # H and W must be multiples of 32")
     L.append(f"sizes = [{', '.join(q(s) for s in evals)}]  # measured below")
     L.append(f"history = {HISTORY}  # a still image (no earlier frame) is [t, t, t]; training saw that case 15% of the time")
+    if a.smooth_sigma:
+        L.append(f"smooth_sigma = {a.smooth_sigma}  # Gaussian smoothing of each resized frame (input px)")
     L.append("")
     L.append("[training]")
     ckpt = f"checkpoints/{a.ckpt.name}"

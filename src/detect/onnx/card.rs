@@ -144,7 +144,16 @@ pub struct InputSpec {
     /// the missing ones are copies of the oldest frame there is, so a still image is [t, t, t].
     #[serde(default)]
     pub history: usize,
+    /// Gaussian smoothing of every resized frame before the model, sigma in input pixels (0 =
+    /// none): a net that takes sensor noise and fine clutter for small targets scores better on
+    /// slightly smoothed input (benchmarks/results/smoothing-folds.md).
+    #[serde(default)]
+    pub smooth_sigma: f32,
 }
+
+/// The smoothing a card may ask for besides none, in input pixels: below it the kernel is the
+/// identity, beyond it a 10-px drone is gone.
+pub const SMOOTH_SIGMA_RANGE: std::ops::RangeInclusive<f32> = 0.1..=5.0;
 
 /// Channels of the input tensor, and so the most history a model can take.
 pub const INPUT_CHANNELS: usize = 3;
@@ -202,6 +211,14 @@ impl ModelCard {
                  most {})",
                 self.input.history,
                 INPUT_CHANNELS - 1
+            ));
+        }
+        let sigma = self.input.smooth_sigma;
+        if sigma != 0.0 && !SMOOTH_SIGMA_RANGE.contains(&sigma) {
+            return Err(format!(
+                "`input.smooth_sigma` {sigma} is neither 0 (none) nor in {}..={}",
+                SMOOTH_SIGMA_RANGE.start(),
+                SMOOTH_SIGMA_RANGE.end()
             ));
         }
         if self.strides.is_empty() || self.strides.contains(&0) {
@@ -300,6 +317,17 @@ mod tests {
             err.contains("input.history") && err.contains("at most 2"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn smoothing_is_off_by_default_and_bounded() {
+        assert_eq!(ModelCard::from_toml(CARD).unwrap().input.smooth_sigma, 0.0);
+        let with = |s: &str| ModelCard::from_toml(&format!("{CARD}\nsmooth_sigma = {s}"));
+        assert_eq!(with("1.0").unwrap().input.smooth_sigma, 1.0);
+        for bad in ["-0.5", "0.01", "5.5", "nan", "inf"] {
+            let err = with(bad).unwrap_err();
+            assert!(err.contains("input.smooth_sigma"), "{bad}: {err}");
+        }
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Frame -> model input: grey/16-bit/RGB pixels to a `[1, 3, H, W]` f32 tensor in the card's
-//! channel order and scale, resized with `fast_image_resize` (letterbox or stretch), plus the
-//! transform that maps boxes back to frame pixels.
+//! channel order and scale, resized with `fast_image_resize` (letterbox or stretch) and smoothed
+//! when the card asks (`input.smooth_sigma`), plus the transform that maps boxes back to frame
+//! pixels.
 //!
 //! 16-bit frames (raw radiometric counts) are first mapped to 8 bits by a per-frame robust
 //! min-max stretch: the 0.1th and 99.9th percentiles become 0 and 255. Raw counts usually
@@ -13,6 +14,9 @@ use fast_image_resize::{
     FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer,
     images::{Image, ImageRef},
 };
+
+use image::imageops::{GaussianBlurParameters, blur_advanced};
+use image::{ImageBuffer, Luma, Rgb};
 
 use super::card::{Anchor, ColourOrder, INPUT_CHANNELS, InputSpec, ResizeMode, Scale};
 use crate::core::frame::luma8;
@@ -80,6 +84,7 @@ pub struct Preprocessor {
     resizer: Resizer,
     gray: Vec<u8>,
     resized: Vec<u8>,
+    smoothed: Vec<u8>,
     histogram: Vec<u32>,
 }
 
@@ -119,7 +124,8 @@ impl Preprocessor {
         };
 
         if spec.history == 0 {
-            let (channels, resized) = self.resized(frame, false, resized_size)?;
+            let (channels, resized) =
+                self.resized(frame, false, resized_size, spec.smooth_sigma)?;
             // Tensor channel c takes frame channel order[c]; grey frames fill all three.
             let order: [usize; 3] = match (channels, spec.colour) {
                 (1, _) => [0, 0, 0],
@@ -139,20 +145,21 @@ impl Preprocessor {
                         f.height()
                     ));
                 }
-                let (_, resized) = self.resized(f, true, resized_size)?;
+                let (_, resized) = self.resized(f, true, resized_size, spec.smooth_sigma)?;
                 place.write(dst, resized, 1, 0);
             }
         }
         Ok(transform)
     }
 
-    /// `frame`'s pixels at `size` (8-bit; grey when `grey` or the frame is grey, else RGB) and
-    /// their channel count.
+    /// `frame`'s pixels at `size` (8-bit; grey when `grey` or the frame is grey, else RGB),
+    /// smoothed when `smooth_sigma` > 0, and their channel count.
     fn resized<'s>(
         &'s mut self,
         frame: &'s Frame,
         grey: bool,
         size: (u32, u32),
+        smooth_sigma: f32,
     ) -> Result<(usize, &'s [u8]), String> {
         let (fw, fh) = (frame.width(), frame.height());
         let (channels, src): (usize, &[u8]) = match frame.pixels() {
@@ -170,6 +177,10 @@ impl Preprocessor {
             Pixels::Rgb8(p) => (3, p),
         };
         if size == (fw, fh) {
+            if smooth_sigma > 0.0 {
+                self.smoothed = gaussian_smooth(src, size, channels, smooth_sigma)?;
+                return Ok((channels, &self.smoothed));
+            }
             return Ok((channels, src));
         }
         let pixel = if channels == 1 {
@@ -188,8 +199,29 @@ impl Preprocessor {
         self.resizer
             .resize(&src_img, &mut dst, &options)
             .map_err(|e| format!("resize failed: {e}"))?;
+        if smooth_sigma > 0.0 {
+            self.smoothed = gaussian_smooth(&self.resized, size, channels, smooth_sigma)?;
+            return Ok((channels, &self.smoothed));
+        }
         Ok((channels, &self.resized))
     }
+}
+
+/// Isotropic Gaussian smoothing of interleaved 8-bit pixels (1 or 3 channels), edges clamped.
+fn gaussian_smooth(
+    src: &[u8],
+    (w, h): (u32, u32),
+    channels: usize,
+    sigma: f32,
+) -> Result<Vec<u8>, String> {
+    let params = GaussianBlurParameters::new_from_sigma(sigma);
+    let smoothed = if channels == 1 {
+        ImageBuffer::<Luma<u8>, _>::from_raw(w, h, src)
+            .map(|i| blur_advanced(&i, params).into_raw())
+    } else {
+        ImageBuffer::<Rgb<u8>, _>::from_raw(w, h, src).map(|i| blur_advanced(&i, params).into_raw())
+    };
+    smoothed.ok_or_else(|| format!("{w}x{h}x{channels} pixels do not fill the image"))
 }
 
 /// Where the resized frame sits in one input plane, and the value map.
@@ -265,6 +297,7 @@ mod tests {
             stride: 4,
             sizes: vec![],
             history: 0,
+            smooth_sigma: 0.0,
         }
     }
 
@@ -439,6 +472,68 @@ mod tests {
             .unwrap();
         assert_eq!(t[5 * 32 + 3], 200.0);
         assert_eq!(t[5 * 32 + 20], 0.0);
+    }
+
+    #[test]
+    fn smoothing_spreads_a_point_symmetrically_and_keeps_flat_areas() {
+        // One bright pixel in the middle of a dark 9x9 frame, at native size and letterboxed
+        // from 18x18 (the smoothing runs on the resized pixels, every history channel alike).
+        let point = |n: usize| {
+            let mut px = vec![0u8; n * n];
+            for y in n / 2 - n / 18..=n / 2 {
+                for x in n / 2 - n / 18..=n / 2 {
+                    px[y * n + x] = 255;
+                }
+            }
+            Frame::new(0, n as u32, n as u32, Pixels::Gray8(px)).unwrap()
+        };
+        let mut s = spec(
+            ColourOrder::Rgb,
+            Scale::Raw,
+            ResizeMode::Letterbox,
+            Anchor::Centre,
+        );
+        s.history = 2;
+        let run = |s: &InputSpec, frame: &Frame| {
+            let mut t = Vec::new();
+            Preprocessor::new()
+                .run(FrameWindow::still(frame), s, size(9, 9), &mut t)
+                .unwrap();
+            t
+        };
+        let sharp = run(&s, &point(9));
+        s.smooth_sigma = 1.0;
+        for frame in [point(9), point(18)] {
+            let t = run(&s, &frame);
+            for plane in t.chunks(81) {
+                let at = |x: usize, y: usize| plane[y * 9 + x];
+                // A sigma-1 Gaussian keeps about a sixth of a point at its centre.
+                assert!((30.0..55.0).contains(&at(4, 4)), "{}", at(4, 4));
+                assert_eq!(at(3, 4), at(5, 4));
+                assert_eq!(at(4, 3), at(4, 5));
+                assert_eq!(at(3, 4), at(4, 3));
+                assert!(at(4, 4) > at(3, 4) && at(3, 4) > at(3, 3) && at(3, 3) > 0.0);
+                assert_eq!(at(0, 0), 0.0);
+                // The point's light is spread, not lost (up to 8-bit rounding).
+                let total: f32 = plane.iter().sum();
+                assert!((total - 255.0).abs() < 20.0, "{total}");
+            }
+        }
+        assert_eq!(sharp[4 * 9 + 4], 255.0);
+        // A flat frame stays flat up to its clamped edges; tiny frames do not upset it.
+        let flat = Frame::new(0, 9, 9, Pixels::Gray8(vec![77; 81])).unwrap();
+        assert!(run(&s, &flat).iter().all(|&v| v == 77.0));
+        for (w, h) in [(1, 1), (2, 1), (1, 9)] {
+            let tiny = Frame::new(0, w, h, Pixels::Gray8(vec![9; (w * h) as usize])).unwrap();
+            assert!(run(&s, &tiny).contains(&9.0));
+        }
+        // Colour input (a model without history) is smoothed per channel.
+        s.history = 0;
+        let mut rgb = vec![0u8; 81 * 3];
+        rgb[40 * 3 + 2] = 255;
+        let t = run(&s, &Frame::new(0, 9, 9, Pixels::Rgb8(rgb)).unwrap());
+        assert_eq!((t[40], t[81 + 40]), (0.0, 0.0));
+        assert!((30.0..55.0).contains(&t[162 + 40]));
     }
 
     #[test]
