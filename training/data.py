@@ -8,9 +8,11 @@ runs at 320x256 as the thermal one does). Layout of ../shared/data/<dataset> (se
 
 Both are cached grey (ffmpeg's luma): the RGB model takes the same temporal grey stack as the
 thermal one, so the pipeline's frame history, the NCC verification and every tracker serve both.
+`rgb-drone-colour` (`COLOUR`) caches the visible-light videos in colour at half size instead: a
+model trained on it sees one RGB frame (card `history = 0`), no temporal stack.
 
 Cache (git-ignored) under training/.cache/<split>_all/ (ir-drone) or .cache/<dataset>/<split>_all/:
-  frames.npy   uint8 [N, H, W] every labelled frame of every video, videos back to back, at the
+  frames.npy   uint8 [N, H, W] ([N, H, W, 3] RGB for a `COLOUR` dataset) every labelled frame of every video, videos back to back, at the
                dataset's cache size (boxes scaled alike)
   shifts.npy   float32 [N, 3] (dx, dy, response): phase-correlation translation that maps frame
                t-1 of the same video onto frame t (0 at a video's first frame)
@@ -40,9 +42,12 @@ SHARED = Path(os.environ.get("UAVTRACK_SHARED", HERE.parent.parent / "shared"))
 if not SHARED.exists():  # worktrees live at /work/wt/NAME, shared/ at /work/shared
     SHARED = Path("/work/shared")
 # name -> the size frames are cached (and the model trained) at
-DATASETS = {"ir-drone": (320, 256), "rgb-drone": (320, 256), "rgb-drone-480": (480, 384)}
-# a dataset cached at another size than its source's usual one -> its folder under ../shared/data
-SOURCES = {"rgb-drone-480": "rgb-drone"}
+DATASETS = {"ir-drone": (320, 256), "rgb-drone": (320, 256), "rgb-drone-480": (480, 384),
+            "rgb-drone-colour": (320, 256)}
+# a dataset cached at another size or format than its source's usual one -> its folder under ../shared/data
+SOURCES = {"rgb-drone-480": "rgb-drone", "rgb-drone-colour": "rgb-drone"}
+# datasets cached in colour: one RGB frame per sample, no frame history
+COLOUR = {"rgb-drone-colour"}
 DEFAULT_DATASET = "ir-drone"
 CACHE = HERE / ".cache"
 
@@ -56,15 +61,18 @@ def data_dir(dataset: str) -> Path:
     return SHARED / "data" / source(dataset)
 
 
-def decode_gray(path: Path, width: int, height: int) -> np.ndarray:
-    """All frames of a video as uint8 [T, H, W] (ffmpeg, grey), resized (area) to width x height."""
+def decode_gray(path: Path, width: int, height: int, colour: bool = False) -> np.ndarray:
+    """All frames of a video as uint8 [T, H, W] (ffmpeg, grey) or [T, H, W, 3] (`colour`: RGB),
+    resized (area) to width x height."""
     raw = subprocess.run(
         ["ffmpeg", "-v", "error", "-i", str(path), "-vf", f"scale={width}:{height}:flags=area",
-         "-f", "rawvideo", "-pix_fmt", "gray", "-"],
+         "-f", "rawvideo", "-pix_fmt", "rgb24" if colour else "gray", "-"],
         check=True, stdout=subprocess.PIPE,
     ).stdout
-    n = len(raw) // (width * height)
-    return np.frombuffer(raw[: n * width * height], np.uint8).reshape(n, height, width)
+    shape = (height, width, 3) if colour else (height, width)
+    size = int(np.prod(shape))
+    n = len(raw) // size
+    return np.frombuffer(raw[: n * size], np.uint8).reshape(n, *shape)
 
 
 def split_names(data: Path, split: str) -> list[str]:
@@ -97,7 +105,9 @@ def build_cache(split: str, dataset: str = DEFAULT_DATASET) -> Path:
     names = split_names(data, split)
     labels = {n: json.loads((data / split / f"{n}.json").read_text()) for n in names}
     total = sum(lab["frames"] for lab in labels.values())
-    frames = np.lib.format.open_memmap(out / "frames.npy", "w+", np.uint8, (total, height, width))
+    colour = dataset in COLOUR
+    frames = np.lib.format.open_memmap(out / "frames.npy", "w+", np.uint8,
+                                       (total, height, width, 3) if colour else (total, height, width))
     shifts = np.zeros((total, 3), np.float32)
     items, boxes, videos = [], [], []
     window = cv2.createHanningWindow((width, height), cv2.CV_32F)
@@ -105,12 +115,12 @@ def build_cache(split: str, dataset: str = DEFAULT_DATASET) -> Path:
     for name in names:
         lab = labels[name]
         sx, sy = width / lab["width"], height / lab["height"]
-        video = decode_gray(data / split / f"{name}.mp4", width, height)
+        video = decode_gray(data / split / f"{name}.mp4", width, height, colour)
         n = min(lab["frames"], len(video))  # ignore the unlabelled tail
         videos.append([name, lab["class"], k, n])
         for t in range(n):
             frames[k] = video[t]
-            if t:
+            if t and not colour:  # no history, so no alignment, for a colour dataset
                 shifts[k] = translation(video[t - 1], video[t], window)
             items.append([name, t])
             boxes.append([[CLASS_INDEX[o["cls"]], o["box"][0] * sx, o["box"][1] * sy, o["box"][2] * sx,
@@ -132,6 +142,7 @@ class FrameSet:
         meta = json.loads((d / "meta.json").read_text())
         n = meta.get("n", len(meta["items"]))
         self.frames = np.load(d / "frames.npy", mmap_mode="r")[:n]
+        self.colour = self.frames.ndim == 4  # RGB frames, used without history
         self.shifts = np.load(d / "shifts.npy")
         self.items = meta["items"]
         self.boxes = [np.array(b, np.float32).reshape(-1, 5) for b in meta["boxes"]]
@@ -153,6 +164,8 @@ class FrameSet:
         import cv2
 
         cur = np.asarray(self.frames[i])
+        if self.colour:  # uint8 [H, W, 3]: the RGB frame alone
+            return cur.copy()
         chans = [cur]
         for k in range(1, HISTORY + 1):
             j = i if still else max(int(self.start[i]), i - k * gap)

@@ -67,7 +67,8 @@ def main():
     torch.set_num_threads(1)
 
     net = load(a.ckpt, len(CLASSES))
-    dataset = torch.load(a.ckpt, map_location="cpu", weights_only=False).get("arch", {}).get("dataset", DEFAULT_DATASET)
+    arch = torch.load(a.ckpt, map_location="cpu", weights_only=False).get("arch", {})
+    dataset = arch.get("dataset", DEFAULT_DATASET)
     # the exported graph uses the strided-conv form; the check below compares it with `model`,
     # the net as trained
     model = Export(net, box_bias=a.box_bias).eval()
@@ -82,7 +83,7 @@ def main():
     m = add_activation_output(onnx.load(str(a.out)))
     names = {i: c for i, c in enumerate(CLASSES)}
     for k, v in {"names": str(names), "stride": str(MAX_STRIDE), "imgsz": "[256, 320]",
-                 "task": "detect", "history": str(HISTORY),
+                 "task": "detect", "history": str(arch.get("history", HISTORY)),
                  "box_bias": f"{a.box_bias[0]:.3f},{a.box_bias[1]:.3f}", "description": DESCRIPTIONS[source(dataset)],
                  "license": "MIT OR Apache-2.0"}.items():
         p = m.metadata_props.add()

@@ -4,7 +4,9 @@
 # choosing between training recipes without looking at val):
 #   bash training/heldout_eval.sh checkpoints/uavdet_ir_fold0_hard.pt runs/fold0_hard ../benchmarks/results/fold0-held-out.txt
 # DATASET=rgb-drone takes the visible-light videos and uavdet_rgb's card; SIZE=WxH sets the card's
-# native size (the input the model was trained for, e.g. 480x384 for a rgb-drone-480 model).
+# native size (the input the model was trained for, e.g. 480x384 for a rgb-drone-480 model);
+# SMOOTH=SIGMA sets the card's input.smooth_sigma (Gaussian smoothing before the model);
+# HISTORY=0 the card's history (a model trained on rgb-drone-colour sees one RGB frame).
 # Writes RUN/raw.onnx, RUN/heldout-dets-raw/, RUN/heldout-eval.json (score >= detector.score_thresh);
 # with INSAMPLE=1 also RUN/insample-dets-raw/: the first 30 train drone videos it trained on
 # (what finalize.sh fits the size offset on; ../benchmarks/box_bias_cv.py compares the two).
@@ -23,6 +25,12 @@ mkdir -p "$RUN"
 cp "$CARD" "$RUN/raw.toml"
 if [ -n "${SIZE:-}" ]; then
   sed -i "s/^native_size = .*/native_size = \"$SIZE\"/" "$RUN/raw.toml"
+fi
+if [ -n "${HISTORY:-}" ]; then
+  sed -i "s/^history = .*/history = $HISTORY/" "$RUN/raw.toml"
+fi
+if [ -n "${SMOOTH:-}" ]; then
+  sed -i "/^smooth_sigma = /d; s/^history = .*/&\nsmooth_sigma = $SMOOTH/" "$RUN/raw.toml"
 fi
 if [ ! -f "$RUN/raw.onnx" ]; then
   .venv/bin/python export.py "$CKPT" "$RUN/raw.onnx" 2>&1 | grep -v -i warn

@@ -33,7 +33,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import numpy as np
 import torch
 
-from data import CLASSES, DATASETS, DEFAULT_DATASET, FrameSet, augment
+from data import CLASSES, DATASETS, DEFAULT_DATASET, HISTORY, FrameSet, augment
 from loss import focal_loss, giou_loss, make_targets
 from model import ARCHS, build, n_params
 
@@ -78,15 +78,19 @@ def hard_negatives(fs: FrameSet, path: Path, held_out: list[str]) -> list[tuple[
     return out
 
 
-def batch(fs: FrameSet, idx, w, h, rng, nc, p_aligned, p_still, focus=None):
+def batch(fs: FrameSet, idx, w, h, rng, nc, p_aligned, p_still, focus=None, smooth_sigma=0.0):
+    import cv2
+
     imgs, heats, boxes, wts, negs = [], [], [], [], []
     for k, i in enumerate(idx):
         gap = 2 if rng.random() < 0.2 else 1
         still = rng.random() < p_still
         stack = fs.stack(int(i), gap=gap, aligned=rng.random() < p_aligned, still=still)
         im, b = augment(stack, fs.boxes[i], w, h, rng, focus=None if focus is None else focus[k])
-        if still:  # a still image's history is exact copies, noise included
+        if still and not fs.colour:  # a still image's history is exact copies, noise included
             im[..., 1:] = im[..., :1]
+        if smooth_sigma:  # what the card's input.smooth_sigma does before the model
+            im = cv2.GaussianBlur(im, (0, 0), smooth_sigma, borderType=cv2.BORDER_REPLICATE)
         ht, tb, wt, ng = make_targets(b, nc, h, w)
         imgs.append(im)
         heats.append(ht)
@@ -129,6 +133,8 @@ def main():
                     "from the K-th (cross-validation: detections on them tune the tracker)")
     ap.add_argument("--hard", type=Path, help="mine_negatives.py JSON: hard negatives to centre crops on")
     ap.add_argument("--p-hard", type=float, default=0.0, help="share of crops centred on a hard negative")
+    ap.add_argument("--smooth-sigma", type=float, default=0.0,
+                    help="Gaussian smoothing of every crop, last (the card's input.smooth_sigma)")
     ap.add_argument("--init", type=Path, help="start a new schedule (fresh optimiser, step 0) from this "
                     "checkpoint's EMA weights; ignored once --ckpt exists (then the run resumes)")
     a = ap.parse_args()
@@ -185,7 +191,7 @@ def main():
     print(json.dumps({"params": n_params(net), "train_frames": len(fs), "hard_negatives": len(hard),
                       "steps": a.steps, "commit": commit}), flush=True)
 
-    arch = {"name": a.arch, "nc": nc, "history": 2, "dataset": a.data}
+    arch = {"name": a.arch, "nc": nc, "history": 0 if fs.colour else HISTORY, "dataset": a.data}
 
     def save():
         a.ckpt.parent.mkdir(parents=True, exist_ok=True)
@@ -214,7 +220,8 @@ def main():
             focus = [None] * a.batch
             for k in np.flatnonzero(rng.random(a.batch) < a.p_hard):
                 idx[k], focus[k] = hard[rng.integers(len(hard))]
-        x, th, tb, tw, tn = batch(fs, idx, cw, ch, rng, nc, a.p_aligned, a.p_still, focus)
+        x, th, tb, tw, tn = batch(fs, idx, cw, ch, rng, nc, a.p_aligned, a.p_still, focus,
+                                  a.smooth_sigma)
         net.train()
         heat, ltrb = net(x)
         lh = focal_loss(heat, th, tn)
