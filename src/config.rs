@@ -12,6 +12,7 @@ pub mod server;
 
 use self::server::ServerConfig;
 use crate::appearance::AppearanceConfig;
+use crate::deblur::DeblurConfig;
 use crate::soar::SoarConfig;
 use crate::track::botsort::BotSortConfig;
 use crate::track::bytetrack::ByteTrackConfig;
@@ -32,6 +33,7 @@ pub struct Config {
     pub pipeline: PipelineConfig,
     pub source: SourceConfig,
     pub detector: DetectorConfig,
+    pub deblur: DeblurConfig,
     pub onnx: OnnxConfig,
     pub soar: SoarConfig,
     pub appearance: AppearanceConfig,
@@ -299,6 +301,34 @@ impl Config {
         Self::load(None, &[]).expect("config/default.toml is valid (checked by a test)")
     }
 
+    /// Bounds that keep a restored frame's cost capped (each iteration is two passes over the
+    /// frame per PSF tap).
+    fn validate_deblur(&self) -> Result<(), ConfigError> {
+        let d = &self.deblur;
+        let invalid = |key: &str, message: &str| {
+            Err(ConfigError::Invalid {
+                path: format!("deblur.{key}"),
+                message: message.into(),
+            })
+        };
+        if !(1..=100).contains(&d.iterations) {
+            return invalid("iterations", "must be in 1..=100");
+        }
+        if !(2..=1000).contains(&d.window) {
+            return invalid("window", "must be in 2..=1000 frames");
+        }
+        if !(d.sharpness_ratio > 0.0 && d.sharpness_ratio <= 1.0) {
+            return invalid("sharpness_ratio", "must be in (0, 1]");
+        }
+        if !(d.exposure > 0.0 && d.exposure <= 2.0) {
+            return invalid("exposure", "must be in (0, 2]");
+        }
+        if !(d.min_blur_px >= 0.0 && d.min_blur_px <= d.max_blur_px && d.max_blur_px <= 31.0) {
+            return invalid("min_blur_px", "needs 0 <= min_blur_px <= max_blur_px <= 31");
+        }
+        Ok(())
+    }
+
     fn validate(&self) -> Result<(), ConfigError> {
         if self.detector.input_size != "native" {
             self.detector
@@ -321,6 +351,7 @@ impl Config {
                 message: "must be in [0, 1]".into(),
             });
         }
+        self.validate_deblur()?;
         let gap = self.detector.history_max_gap_s;
         if !(gap.is_finite() && gap > 0.0) {
             return Err(ConfigError::Invalid {

@@ -7,6 +7,7 @@ pub mod appearance;
 pub mod cli;
 pub mod config;
 pub mod core;
+pub mod deblur;
 pub mod detect;
 pub mod eval;
 pub mod motion;

@@ -14,6 +14,7 @@ use super::ConfigArgs;
 use super::track::progress_bar;
 use crate::config::Config;
 use crate::core::InputSize;
+use crate::deblur::Deblurrer;
 use crate::detect::replay::CLASSES_FILE;
 use crate::detect::{self, DetectorSpec};
 use crate::eval::detection::median_p95;
@@ -111,7 +112,8 @@ fn detect_sequence(
     let files = source::image_files(seq)?;
     let mut frames = source::open(seq, &config.source)?;
     let mut stage = DetectStage::new(detector, size, config.detector.history_max_gap_s)
-        .with_stills(frames.info().stills);
+        .with_stills(frames.info().stills)
+        .with_deblur(Deblurrer::from_config(&config.deblur));
     let bar = progress_bar(frames.info().frames, &seq.name);
     let mut text = String::new();
     let (mut n, mut count) = (0u64, 0usize);

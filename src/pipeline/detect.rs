@@ -1,10 +1,12 @@
-//! A stream's detection stage: its detector, the frame history a temporal detector sees, and
-//! the resolution policy that picks the input size per frame. The CLI's `track`, `detect` and `eval detect` and the server all detect
+//! A stream's detection stage: its detector, the frame history a temporal detector sees, the
+//! resolution policy that picks the input size per frame, and the optional deblurring of
+//! blurred frames before the detector. The CLI's `track`, `detect` and `eval detect` and the server all detect
 //! through it, so every ingest path feeds a temporal model the same way.
 
 use super::history::FrameHistory;
 use crate::config::Config;
 use crate::core::{Frame, FrameMeta, FrameWindow, InputSize};
+use crate::deblur::{DeblurStats, Deblurrer};
 use crate::detect::{DetectError, Detector, DetectorOutput};
 use crate::soar::{self, FixedResolution, ResolutionPolicy, SoarError};
 
@@ -14,6 +16,7 @@ pub struct DetectStage {
     resolution: Box<dyn ResolutionPolicy>,
     /// Every frame stands alone (a source of unrelated still images).
     stills: bool,
+    deblur: Option<Deblurrer>,
 }
 
 impl DetectStage {
@@ -35,7 +38,20 @@ impl DetectStage {
             history,
             resolution,
             stills: false,
+            deblur: None,
         }
+    }
+
+    /// Restores the frames `[deblur]` calls blurred before they reach the detector (and the
+    /// history); `None` = never.
+    pub fn with_deblur(mut self, deblur: Option<Deblurrer>) -> Self {
+        self.deblur = deblur;
+        self
+    }
+
+    /// What the deblurring did, when it is on.
+    pub fn deblur_stats(&self) -> Option<DeblurStats> {
+        self.deblur.as_ref().map(Deblurrer::stats)
     }
 
     /// Whether the stream's frames are unrelated stills ([`crate::source::SourceInfo::stills`]):
@@ -45,14 +61,14 @@ impl DetectStage {
         self
     }
 
-    /// The config's resolution policy (`[soar]`; `fixed` = `detector.input_size`) and history gap.
+    /// The config's resolution policy (`[soar]`; `fixed` = `detector.input_size`), history gap
+    /// and deblurring.
     pub fn from_config(detector: Box<dyn Detector>, config: &Config) -> Result<Self, SoarError> {
         let policy = soar::build(&config.soar, config.input_size(), &config.onnx)?;
-        Ok(Self::with_policy(
-            detector,
-            policy,
-            config.detector.history_max_gap_s,
-        ))
+        Ok(
+            Self::with_policy(detector, policy, config.detector.history_max_gap_s)
+                .with_deblur(Deblurrer::from_config(&config.deblur)),
+        )
     }
 
     pub fn detector(&self) -> &dyn Detector {
@@ -65,12 +81,22 @@ impl DetectStage {
             return self.detect_still(frame);
         }
         if self.history.restarts_at(frame) {
-            self.resolution.reset();
+            self.restart();
         }
+        let restored = self.deblur.as_mut().and_then(|d| d.process(frame));
+        let frame = restored.as_ref().unwrap_or(frame);
         let size = self.resolution.input_size();
         let out = self.detector.detect(self.history.window(frame), size);
         self.history.push(frame);
         self.observed(frame, out)
+    }
+
+    /// The stream starts afresh: what the policy and the deblurring learnt of it is dropped.
+    fn restart(&mut self) {
+        self.resolution.reset();
+        if let Some(d) = &mut self.deblur {
+            d.reset();
+        }
     }
 
     fn observed(
@@ -88,7 +114,7 @@ impl DetectStage {
     /// stream's history starts afresh after it.
     pub fn detect_still(&mut self, frame: &Frame) -> Result<DetectorOutput, DetectError> {
         self.history.clear();
-        self.resolution.reset();
+        self.restart();
         let size = self.resolution.input_size();
         let out = self.detector.detect(FrameWindow::still(frame), size);
         self.observed(frame, out)

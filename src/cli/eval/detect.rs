@@ -23,6 +23,7 @@ use serde::Deserialize;
 use crate::cli::ConfigArgs;
 use crate::cli::track::progress_bar;
 use crate::core::{BBox, ClassId, InputSize};
+use crate::deblur::{DeblurStats, Deblurrer};
 use crate::detect::{self, DetectorSpec};
 use crate::eval::detection::{ClassMetrics, DetectionEvaluator, GroundTruth, median_p95};
 use crate::pipeline::DetectStage;
@@ -265,6 +266,7 @@ pub fn run(args: &DetectEvalArgs) -> anyhow::Result<ExitCode> {
     let mut evaluator = DetectionEvaluator::new(0);
     let mut classes: Option<Classes> = None;
     let mut times = Vec::new();
+    let mut deblur: Option<DeblurStats> = None;
     for seq in &sequences {
         let labels = sequence_labels(seq, &index)?;
         let detector = detect::build(&spec, &seq.name, &config)?;
@@ -274,7 +276,8 @@ pub fn run(args: &DetectEvalArgs) -> anyhow::Result<ExitCode> {
         });
         let mut frames = source::open(seq, &config.source)?;
         let mut stage = DetectStage::new(detector, size, config.detector.history_max_gap_s)
-            .with_stills(frames.info().stills || args.stills);
+            .with_stills(frames.info().stills || args.stills)
+            .with_deblur(Deblurrer::from_config(&config.deblur));
         let bar = progress_bar(frames.info().frames, &seq.name);
         for frame in &mut frames {
             let frame = frame.with_context(|| seq.name.clone())?;
@@ -306,6 +309,9 @@ pub fn run(args: &DetectEvalArgs) -> anyhow::Result<ExitCode> {
             bar.inc(1);
         }
         bar.finish_and_clear();
+        if let Some(s) = stage.deblur_stats() {
+            *deblur.get_or_insert_with(DeblurStats::default) += s;
+        }
     }
     let Some(classes) = classes else {
         bail!("no sequences");
@@ -332,11 +338,14 @@ pub fn run(args: &DetectEvalArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .map(|(n, m)| Ok((n.to_string(), serde_json::to_value(m)?)))
             .collect::<Result<_, serde_json::Error>>()?;
-        let report = serde_json::json!({
+        let mut report = serde_json::json!({
             "classes": classes,
             "latency_ms": {"median": median, "p95": p95},
             "frames": times.len(),
         });
+        if let Some(d) = deblur {
+            report["deblur"] = serde_json::to_value(d)?;
+        }
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!(
