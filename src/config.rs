@@ -636,7 +636,7 @@ mod tests {
     }
 
     #[test]
-    fn tracker_values_are_checked_and_named() {
+    fn tracker_and_deblur_values_are_checked_and_named() {
         for (set, key) in [
             ("sort.iou_threshold=1.5", "sort.iou_threshold"),
             (
@@ -648,6 +648,10 @@ mod tests {
             ("botsort.match_thresh=3", "botsort.match_thresh"),
             ("oada.match_thresh=3", "oada.match_thresh"),
             ("sort.max_agee=3", "max_agee"),
+            ("deblur.method=\"wiener\"", "deblur.method"),
+            ("deblur.iterations=1000", "deblur.iterations"),
+            ("deblur.sharpness_ratio=0", "deblur.sharpness_ratio"),
+            ("deblur.max_blur_px=100", "deblur.min_blur_px"),
         ] {
             let err = Config::load(None, &[set.into()]).unwrap_err().to_string();
             assert!(err.contains(key), "{set}: {err}");
