@@ -50,7 +50,8 @@ async fn metrics_cover_the_pipeline_with_bounded_labels() {
         .send()
         .await
         .unwrap();
-    c.get(format!("{base}/some/random/path/{}", 12345))
+    // A path token no metric value can contain (a number could: memory bytes, CPU seconds).
+    c.get(format!("{base}/some/random/path/unrouted-token"))
         .send()
         .await
         .unwrap();
@@ -83,7 +84,7 @@ async fn metrics_cover_the_pipeline_with_bounded_labels() {
     assert!(text.contains(r#"uavtrack_http_requests_total{method="POST",route="/v1/streams/{id}/frames",status="200"} 5"#));
     assert!(text.contains(r#"route="/v1/streams/{id}",status="404""#));
     assert!(text.contains(r#"route="unmatched",status="404""#));
-    assert!(!text.contains("does-not-exist") && !text.contains("12345"));
+    assert!(!text.contains("does-not-exist") && !text.contains("unrouted-token"));
     // A deleted stream's series go away.
     c.delete(format!("{base}/v1/streams/m1"))
         .send()
