@@ -61,7 +61,7 @@ def data_dir(dataset: str) -> Path:
     return SHARED / "data" / source(dataset)
 
 
-def decode_gray(path: Path, width: int, height: int, colour: bool = False) -> np.ndarray:
+def decode_frames(path: Path, width: int, height: int, colour: bool = False) -> np.ndarray:
     """All frames of a video as uint8 [T, H, W] (ffmpeg, grey) or [T, H, W, 3] (`colour`: RGB),
     resized (area) to width x height."""
     raw = subprocess.run(
@@ -115,7 +115,7 @@ def build_cache(split: str, dataset: str = DEFAULT_DATASET) -> Path:
     for name in names:
         lab = labels[name]
         sx, sy = width / lab["width"], height / lab["height"]
-        video = decode_gray(data / split / f"{name}.mp4", width, height, colour)
+        video = decode_frames(data / split / f"{name}.mp4", width, height, colour)
         n = min(lab["frames"], len(video))  # ignore the unlabelled tail
         videos.append([name, lab["class"], k, n])
         for t in range(n):

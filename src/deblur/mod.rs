@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use self::gate::SharpnessGate;
 use self::richardson_lucy::{MotionPsf, deconvolve};
 use crate::core::{Frame, Pixels};
-use crate::motion::{self, GmcMethod, MotionCompensator};
+use crate::motion::{self, GmcMethod, MotionCompensator, robust};
 use crate::soar::state::laplacian_variance;
 
 /// `[deblur]` in the config.
@@ -103,8 +103,8 @@ impl Deblurrer {
         self.motion.estimate(Some(previous), &[]);
         let warp = self.motion.estimate(Some(frame), &[])?;
         let (cx, cy) = (frame.width() as f64 / 2.0, frame.height() as f64 / 2.0);
-        let dx = warp[0][0] * cx + warp[0][1] * cy + warp[0][2] - cx;
-        let dy = warp[1][0] * cx + warp[1][1] * cy + warp[1][2] - cy;
+        let (x, y) = robust::apply(&warp, (cx, cy));
+        let (dx, dy) = (x - cx, y - cy);
         let length = dx.hypot(dy) * self.config.exposure;
         if length < self.config.min_blur_px {
             return None;
@@ -147,23 +147,14 @@ fn deconvolved(frame: &Frame, psf: &MotionPsf, iterations: usize) -> Frame {
     for plane in &mut channels {
         deconvolve(plane, w, h, psf, iterations);
     }
+    // Back to the frame's own interleaving and range.
+    let n = w * h * interleave;
     let value = |i: usize| channels[i % interleave][i / interleave];
+    let values = |max: f32| (0..n).map(move |i| value(i).round().clamp(0.0, max));
     let pixels = match frame.pixels() {
-        Pixels::Gray16(p) => Pixels::Gray16(
-            (0..p.len())
-                .map(|i| value(i).round().clamp(0.0, 65535.0) as u16)
-                .collect(),
-        ),
-        Pixels::Gray8(p) => Pixels::Gray8(
-            (0..p.len())
-                .map(|i| value(i).round().clamp(0.0, 255.0) as u8)
-                .collect(),
-        ),
-        Pixels::Rgb8(p) => Pixels::Rgb8(
-            (0..p.len())
-                .map(|i| value(i).round().clamp(0.0, 255.0) as u8)
-                .collect(),
-        ),
+        Pixels::Gray16(_) => Pixels::Gray16(values(65535.0).map(|v| v as u16).collect()),
+        Pixels::Gray8(_) => Pixels::Gray8(values(255.0).map(|v| v as u8).collect()),
+        Pixels::Rgb8(_) => Pixels::Rgb8(values(255.0).map(|v| v as u8).collect()),
     };
     let mut out = Frame::new(frame.index, frame.width(), frame.height(), pixels)
         .expect("same size as the frame");

@@ -69,7 +69,7 @@ def build(split: str) -> Path:
     idents: dict[tuple[int, int], int] = {}
     for v, name in enumerate(names):
         label = json.loads((root / f"{name}.json").read_text())
-        frames = data.decode_gray(root / f"{name}.mp4", label["width"], label["height"])
+        frames = data.decode_frames(root / f"{name}.mp4", label["width"], label["height"])
         for t, objects in enumerate(label["objects"][: len(frames)]):
             for o in objects:
                 key = (v, int(o["id"]))

@@ -176,34 +176,32 @@ impl Preprocessor {
             }
             Pixels::Rgb8(p) => (3, p),
         };
-        if size == (fw, fh) {
-            if smooth_sigma > 0.0 {
-                self.smoothed = gaussian_smooth(src, size, channels, smooth_sigma)?;
-                return Ok((channels, &self.smoothed));
-            }
-            return Ok((channels, src));
-        }
-        let pixel = if channels == 1 {
-            PixelType::U8
+        let pixels: &[u8] = if size == (fw, fh) {
+            src
         } else {
-            PixelType::U8x3
+            let pixel = if channels == 1 {
+                PixelType::U8
+            } else {
+                PixelType::U8x3
+            };
+            let src_img = ImageRef::new(fw, fh, src, pixel).map_err(|e| e.to_string())?;
+            self.resized.clear();
+            self.resized
+                .resize(size.0 as usize * size.1 as usize * channels, 0);
+            let mut dst = Image::from_slice_u8(size.0, size.1, &mut self.resized, pixel)
+                .map_err(|e| e.to_string())?;
+            let options =
+                ResizeOptions::new().resize_alg(ResizeAlg::Interpolation(FilterType::Bilinear));
+            self.resizer
+                .resize(&src_img, &mut dst, &options)
+                .map_err(|e| format!("resize failed: {e}"))?;
+            &self.resized
         };
-        let src_img = ImageRef::new(fw, fh, src, pixel).map_err(|e| e.to_string())?;
-        self.resized.clear();
-        self.resized
-            .resize(size.0 as usize * size.1 as usize * channels, 0);
-        let mut dst = Image::from_slice_u8(size.0, size.1, &mut self.resized, pixel)
-            .map_err(|e| e.to_string())?;
-        let options =
-            ResizeOptions::new().resize_alg(ResizeAlg::Interpolation(FilterType::Bilinear));
-        self.resizer
-            .resize(&src_img, &mut dst, &options)
-            .map_err(|e| format!("resize failed: {e}"))?;
         if smooth_sigma > 0.0 {
-            self.smoothed = gaussian_smooth(&self.resized, size, channels, smooth_sigma)?;
+            self.smoothed = gaussian_smooth(pixels, size, channels, smooth_sigma)?;
             return Ok((channels, &self.smoothed));
         }
-        Ok((channels, &self.resized))
+        Ok((channels, pixels))
     }
 }
 
