@@ -236,6 +236,33 @@ impl GrayView<'_> {
         self.frame.height
     }
 
+    /// The grey values of row `y` into `out` (the frame's width), one pixel-format match per
+    /// row rather than per pixel. Panics if out of bounds.
+    pub fn row_into(&self, y: u32, out: &mut [f32]) {
+        let w = self.frame.width as usize;
+        let start = y as usize * w;
+        match &self.frame.pixels {
+            Pixels::Gray8(p) => {
+                for (o, &v) in out.iter_mut().zip(&p[start..start + w]) {
+                    *o = v as f32;
+                }
+            }
+            Pixels::Gray16(p) => {
+                for (o, &v) in out.iter_mut().zip(&p[start..start + w]) {
+                    *o = v as f32;
+                }
+            }
+            Pixels::Rgb8(p) => {
+                for (o, c) in out
+                    .iter_mut()
+                    .zip(p[3 * start..3 * (start + w)].chunks_exact(3))
+                {
+                    *o = luma(c[0], c[1], c[2]);
+                }
+            }
+        }
+    }
+
     /// Grey value at column `x`, row `y`. Panics if out of bounds (callers clip boxes first).
     #[inline]
     pub fn get(&self, x: u32, y: u32) -> f32 {
@@ -304,6 +331,28 @@ mod tests {
         assert_eq!(g16.gray().get(0, 1), 40000.0);
         let rgb = Frame::new(0, 1, 1, Pixels::Rgb8(vec![255, 255, 255])).unwrap();
         assert!((rgb.gray().get(0, 0) - 255.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn gray_rows_match_the_pixels() {
+        let frames = [
+            Frame::new(0, 3, 2, Pixels::Gray8(vec![1, 2, 3, 4, 5, 6])).unwrap(),
+            Frame::new(0, 3, 2, Pixels::Gray16(vec![7, 8, 9, 60000, 11, 12])).unwrap(),
+            Frame::new(0, 3, 2, Pixels::Rgb8((0..18).map(|v| v * 13).collect())).unwrap(),
+        ];
+        for frame in &frames {
+            let g = frame.gray();
+            let mut row = [0f32; 3];
+            for y in 0..2 {
+                g.row_into(y, &mut row);
+                assert_eq!(
+                    row,
+                    [0, 1, 2].map(|x| g.get(x, y)),
+                    "{:?} row {y}",
+                    frame.pixels()
+                );
+            }
+        }
     }
 
     #[test]

@@ -7,9 +7,10 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::small::{Small, to_full_resolution};
-use super::{Affine, MotionCompensator};
-use crate::core::{Detection, Frame};
+use super::Affine;
+use super::sequential::{PairEstimator, Rejection};
+use super::small::Small;
+use crate::core::Detection;
 
 /// StrongSORT's ECC settings (`ECC(scale=0.1, max_iter=100, eps=1e-5)`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,22 +34,6 @@ impl Default for EccParams {
             min_side: 48,
         }
     }
-}
-
-/// Why an estimate was rejected (the pipeline then uses the identity).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Rejection {
-    /// The first frame, or one after a reset or a change of size.
-    NoPrevious,
-    /// A flat frame (sky without texture): no gradient to align on.
-    Textureless,
-    /// The iteration diverged (ECC's "lambda_d <= 0") or the Hessian was singular.
-    Diverged,
-    /// The aligned frames correlate too weakly to trust the warp (a scene cut, heavy blur).
-    LowCorrelation,
-    /// A warp no camera makes between consecutive frames (a quarter of the frame or more than
-    /// ~6 degrees): ECC locked onto something else.
-    Implausible,
 }
 
 /// A Euclidean warp in small-image pixels: rotation `theta`, translation `(tx, ty)`, mapping a
@@ -180,76 +165,40 @@ pub fn align(template: &Small, input: &Small, params: &EccParams) -> Result<Alig
     })
 }
 
-/// ECC between consecutive frames of one stream.
-#[derive(Debug, Clone, Default)]
+/// StrongSORT's ECC between two frames; [`Sequential`] runs it over a stream.
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Ecc {
     params: EccParams,
-    previous: Option<Small>,
-    last_rejection: Option<Rejection>,
 }
 
 impl Ecc {
     pub fn new(params: EccParams) -> Self {
-        Self {
-            params,
-            ..Self::default()
-        }
-    }
-
-    /// Why the latest estimate was the identity, if it was rejected.
-    pub fn rejection(&self) -> Option<Rejection> {
-        self.last_rejection
+        Self { params }
     }
 }
 
-impl Rejection {
-    pub fn name(self) -> &'static str {
-        match self {
-            Rejection::NoPrevious => "no_previous_frame",
-            Rejection::Textureless => "textureless",
-            Rejection::Diverged => "diverged",
-            Rejection::LowCorrelation => "low_correlation",
-            Rejection::Implausible => "implausible",
-        }
-    }
-}
+impl PairEstimator for Ecc {
+    type Memory = Small;
 
-impl MotionCompensator for Ecc {
-    fn estimate(&mut self, frame: Option<&Frame>, _detections: &[Detection]) -> Option<Affine> {
-        let Some(frame) = frame else {
-            self.reset();
-            return None;
-        };
-        let current = Small::of(frame, self.params.scale, self.params.min_side);
-        let result = match self.previous.take() {
-            Some(prev) if (prev.width, prev.height) == (current.width, current.height) => {
-                align(&prev, &current, &self.params)
-                    .map(|a| to_full_resolution(&a.warp, current.block))
-            }
-            _ => Err(Rejection::NoPrevious),
-        };
-        self.previous = Some(current);
-        self.last_rejection = result.err();
-        result.ok()
+    fn working_size(&self) -> (f64, u32) {
+        (self.params.scale, self.params.min_side)
     }
 
-    fn reset(&mut self) {
-        self.previous = None;
+    fn prepare(&self, small: Small, _detections: &[Detection]) -> Small {
+        small
     }
 
-    fn needs_pixels(&self) -> bool {
-        true
-    }
-
-    fn last_rejection(&self) -> Option<&'static str> {
-        self.last_rejection.map(Rejection::name)
+    fn compare(&self, prev: &Small, curr: &Small) -> Result<Affine, Rejection> {
+        align(prev, curr, &self.params).map(|a| a.warp)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::Pixels;
+    use crate::core::{Frame, Pixels};
+    use crate::motion::MotionCompensator;
+    use crate::motion::sequential::Sequential;
     use crate::motion::test_scenes::scene_frame;
 
     #[test]
@@ -257,7 +206,7 @@ mod tests {
         for (shift, theta) in [((6.0, -4.0), 0.0), ((-11.5, 3.25), 0.01), ((0.0, 0.0), 0.0)] {
             let prev = scene_frame(3, 320, 256, (0.0, 0.0), 0.0);
             let curr = scene_frame(3, 320, 256, shift, theta);
-            let mut ecc = Ecc::new(EccParams::default());
+            let mut ecc = Sequential::new(Ecc::new(EccParams::default()));
             assert_eq!(ecc.estimate(Some(&prev), &[]), None);
             assert_eq!(ecc.rejection(), Some(Rejection::NoPrevious));
             let m = ecc.estimate(Some(&curr), &[]).expect("aligned");
@@ -280,7 +229,7 @@ mod tests {
     #[test]
     fn flat_frames_and_cuts_are_rejected_not_guessed() {
         let flat = Frame::new(0, 160, 128, Pixels::Gray8(vec![90; 160 * 128])).unwrap();
-        let mut ecc = Ecc::new(EccParams::default());
+        let mut ecc = Sequential::new(Ecc::new(EccParams::default()));
         ecc.estimate(Some(&flat), &[]);
         assert_eq!(ecc.estimate(Some(&flat), &[]), None);
         assert_eq!(ecc.rejection(), Some(Rejection::Textureless));

@@ -7,12 +7,14 @@ pub mod adalam;
 pub mod ecc;
 pub mod orb;
 pub mod robust;
+pub mod sequential;
 pub mod small;
 pub mod sparse_flow;
 
 use serde::{Deserialize, Serialize};
 
 use crate::core::{Detection, Frame};
+use sequential::Sequential;
 
 /// A 2x3 affine warp `[R | t]` from the previous frame's pixels to this frame's.
 pub type Affine = [[f64; 3]; 2];
@@ -78,20 +80,20 @@ impl MotionCompensator for NoMotion {
 
 /// Builds the compensator `method` for one stream.
 pub fn build(method: GmcMethod) -> Box<dyn MotionCompensator> {
+    let orb = |filter| {
+        Box::new(Sequential::new(orb::Orb::new(
+            orb::OrbParams::default(),
+            filter,
+        )))
+    };
     match method {
         GmcMethod::None => Box::new(NoMotion),
-        GmcMethod::Ecc => Box::new(ecc::Ecc::new(ecc::EccParams::default())),
-        GmcMethod::SparseOptFlow => Box::new(sparse_flow::SparseFlow::new(
+        GmcMethod::Ecc => Box::new(Sequential::new(ecc::Ecc::new(ecc::EccParams::default()))),
+        GmcMethod::SparseOptFlow => Box::new(Sequential::new(sparse_flow::SparseFlow::new(
             sparse_flow::SparseFlowParams::default(),
-        )),
-        GmcMethod::Orb => Box::new(orb::Orb::new(
-            orb::OrbParams::default(),
-            orb::MatchFilter::RatioSimilarity,
-        )),
-        GmcMethod::OrbAdalam => Box::new(orb::Orb::new(
-            orb::OrbParams::default(),
-            orb::MatchFilter::Adalam(adalam::AdalamParams::default()),
-        )),
+        ))),
+        GmcMethod::Orb => orb(orb::MatchFilter::RatioSimilarity),
+        GmcMethod::OrbAdalam => orb(orb::MatchFilter::Adalam(adalam::AdalamParams::default())),
     }
 }
 

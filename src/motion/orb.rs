@@ -20,11 +20,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use super::Affine;
 use super::adalam::{self, AdalamParams};
-use super::robust::{self, Pair, Projective, RansacParams, Rejection, Similarity};
-use super::small::{Small, to_full_resolution};
-use super::{Affine, MotionCompensator};
-use crate::core::{Detection, Frame};
+use super::robust::{self, Pair, Projective, RansacParams, Similarity};
+use super::sequential::{PairEstimator, Rejection};
+use super::small::Small;
+use crate::core::Detection;
 
 /// Settings of both ORB estimators (boxmot's where it has them; `min_side`, `max_features`
 /// and `border` are ours).
@@ -337,36 +338,25 @@ fn pair(prev: &[Feature], curr: &[Feature], m: &Match) -> Pair {
     ((a.x as f64, a.y as f64), (b.x as f64, b.y as f64))
 }
 
-/// What is kept of the previous frame.
+/// What is kept of a frame: its features and its working size.
 #[derive(Debug, Clone)]
-struct Previous {
+pub struct Described {
     features: Vec<Feature>,
     width: usize,
     height: usize,
-    block: usize,
 }
 
-/// The `orb` / `orb_adalam` estimator of one stream.
+/// The `orb` / `orb_adalam` estimate between two frames; [`super::sequential::Sequential`] runs
+/// it over a stream.
 #[derive(Debug, Clone)]
 pub struct Orb {
     params: OrbParams,
     filter: MatchFilter,
-    previous: Option<Previous>,
-    last_rejection: Option<Rejection>,
 }
 
 impl Orb {
     pub fn new(params: OrbParams, filter: MatchFilter) -> Self {
-        Self {
-            params,
-            filter,
-            previous: None,
-            last_rejection: None,
-        }
-    }
-
-    pub fn rejection(&self) -> Option<Rejection> {
-        self.last_rejection
+        Self { params, filter }
     }
 
     /// boxmot's match filters: ratio test, quarter-frame gate, mean +- `spread` std.
@@ -406,23 +396,35 @@ impl Orb {
             .map(|(p, _)| p)
             .collect()
     }
+}
 
-    fn estimate_from(
-        &self,
-        prev: &Previous,
-        curr: &[Feature],
-        w: usize,
-        h: usize,
-    ) -> Result<Affine, Rejection> {
-        if prev.features.len() < 5 || curr.len() < 5 {
+impl PairEstimator for Orb {
+    type Memory = Described;
+
+    fn working_size(&self) -> (f64, u32) {
+        (self.params.scale, self.params.min_side)
+    }
+
+    fn prepare(&self, small: Small, detections: &[Detection]) -> Described {
+        let allowed = small.feature_mask(self.params.border, detections);
+        Described {
+            features: features(&small, &allowed, &self.params),
+            width: small.width,
+            height: small.height,
+        }
+    }
+
+    fn compare(&self, prev: &Described, curr: &Described) -> Result<Affine, Rejection> {
+        let (w, h) = (curr.width, curr.height);
+        let (prev, curr) = (&prev.features[..], &curr.features[..]);
+        if prev.len() < 5 || curr.len() < 5 {
             return Err(Rejection::Textureless);
         }
         // Seeded per call: the same frames give the same estimate.
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(prev.features.len() as u64 ^ (curr.len() as u64) << 32);
+        let mut rng = ChaCha8Rng::seed_from_u64(prev.len() as u64 ^ (curr.len() as u64) << 32);
         let (m, inliers, candidates) = match self.filter {
             MatchFilter::RatioSimilarity => {
-                let pairs = self.ratio_filtered(&prev.features, curr, w, h);
+                let pairs = self.ratio_filtered(prev, curr, w, h);
                 if pairs.len() < 5 {
                     return Err(Rejection::Untracked);
                 }
@@ -432,10 +434,10 @@ impl Orb {
                 (m, inliers.len(), pairs.len())
             }
             MatchFilter::Adalam(ap) => {
-                let matches = nearest(&prev.features, curr);
-                let kept = adalam::filter(&prev.features, curr, &matches, w, h, &ap, &mut rng);
+                let matches = nearest(prev, curr);
+                let kept = adalam::filter(prev, curr, &matches, w, h, &ap, &mut rng);
 
-                let pairs: Vec<Pair> = kept.iter().map(|m| pair(&prev.features, curr, m)).collect();
+                let pairs: Vec<Pair> = kept.iter().map(|m| pair(prev, curr, m)).collect();
                 if pairs.len() < 5 {
                     return Err(Rejection::Untracked);
                 }
@@ -455,65 +457,24 @@ impl Orb {
             return Err(Rejection::Inconsistent);
         }
         robust::plausible(&m, w, h)?;
-        Ok(to_full_resolution(&m, prev.block))
-    }
-}
-
-impl MotionCompensator for Orb {
-    fn estimate(&mut self, frame: Option<&Frame>, detections: &[Detection]) -> Option<Affine> {
-        let Some(frame) = frame else {
-            self.reset();
-            return None;
-        };
-        let small = Small::of(frame, self.params.scale, self.params.min_side);
-        let allowed = small.feature_mask(self.params.border, detections);
-        let features = features(&small, &allowed, &self.params);
-        let result = match self.previous.take() {
-            Some(prev)
-                if (prev.width, prev.height, prev.block)
-                    == (small.width, small.height, small.block) =>
-            {
-                self.estimate_from(&prev, &features, small.width, small.height)
-            }
-            _ => Err(Rejection::NoPrevious),
-        };
-        self.previous = Some(Previous {
-            features,
-            width: small.width,
-            height: small.height,
-            block: small.block,
-        });
-        self.last_rejection = result.err();
-        result.ok()
-    }
-
-    fn reset(&mut self) {
-        self.previous = None;
-    }
-
-    fn needs_pixels(&self) -> bool {
-        true
-    }
-
-    fn last_rejection(&self) -> Option<&'static str> {
-        self.last_rejection.map(Rejection::name)
+        Ok(m)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::{BBox, Pixels};
+    use crate::core::{BBox, Frame, Pixels};
+    use crate::motion::MotionCompensator;
+    use crate::motion::sequential::Sequential;
     use crate::motion::test_scenes::{corner_error, edged_scene_frame as scene_frame};
 
-    fn both() -> [Orb; 2] {
+    fn both() -> [Sequential<Orb>; 2] {
         [
-            Orb::new(OrbParams::default(), MatchFilter::RatioSimilarity),
-            Orb::new(
-                OrbParams::default(),
-                MatchFilter::Adalam(AdalamParams::default()),
-            ),
+            MatchFilter::RatioSimilarity,
+            MatchFilter::Adalam(AdalamParams::default()),
         ]
+        .map(|filter| Sequential::new(Orb::new(OrbParams::default(), filter)))
     }
 
     #[test]
@@ -529,7 +490,7 @@ mod tests {
                 assert!(
                     err < 1.5,
                     "{:?} shift {shift:?} theta {theta}: corner error {err} ({m:?})",
-                    gmc.filter
+                    gmc.estimator().filter
                 );
             }
         }
@@ -551,7 +512,7 @@ mod tests {
             assert!(
                 gmc.rejection().is_some_and(|r| r != Rejection::NoPrevious),
                 "{:?}",
-                gmc.filter
+                gmc.estimator().filter
             );
         }
     }

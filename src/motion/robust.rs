@@ -8,38 +8,13 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::Affine;
+use super::sequential::Rejection;
 
 /// A point in the previous frame and where it is in the current one.
 pub type Pair = ((f64, f64), (f64, f64));
 
 /// A 3x3 projective warp, row-major, `h[2][2]` normalised to 1.
 pub type Homography = [[f64; 3]; 3];
-
-/// Why an estimate was rejected (the pipeline then uses the identity).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Rejection {
-    NoPrevious,
-    /// Fewer than five features (a flat sky).
-    Textureless,
-    /// Fewer than five features found again in the current frame (a cut, heavy blur).
-    Untracked,
-    /// Fewer than half of the correspondences, or fewer than four, agree on one motion.
-    Inconsistent,
-    /// A quarter of the frame or more than ~6 degrees between consecutive frames.
-    Implausible,
-}
-
-impl Rejection {
-    pub fn name(self) -> &'static str {
-        match self {
-            Rejection::NoPrevious => "no_previous_frame",
-            Rejection::Textureless => "textureless",
-            Rejection::Untracked => "untracked",
-            Rejection::Inconsistent => "inconsistent",
-            Rejection::Implausible => "implausible",
-        }
-    }
-}
 
 /// A pan/tilt unit or a drone's gimbal moves the picture by far less than this between
 /// consecutive frames; anything larger is a cut or a wrong fit. `w`, `h`: the working image.

@@ -24,15 +24,13 @@ impl Small {
         let block = wanted.min(fits);
         let (sw, sh) = (w / block, h / block);
         let gray = frame.gray();
+        let mut row = vec![0f32; w];
         let mut data = vec![0f32; sw * sh];
         for sy in 0..sh {
             for y in sy * block..(sy + 1) * block {
-                for sx in 0..sw {
-                    let mut sum = 0f32;
-                    for x in sx * block..(sx + 1) * block {
-                        sum += gray.get(x as u32, y as u32);
-                    }
-                    data[sy * sw + sx] += sum;
+                gray.row_into(y as u32, &mut row);
+                for (sx, cell) in data[sy * sw..(sy + 1) * sw].iter_mut().enumerate() {
+                    *cell += row[sx * block..(sx + 1) * block].iter().sum::<f32>();
                 }
             }
         }

@@ -14,10 +14,11 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::robust::{self, Pair, RansacParams, Rejection, Similarity};
-use super::small::{Small, to_full_resolution};
-use super::{Affine, MotionCompensator};
-use crate::core::{Detection, Frame};
+use super::Affine;
+use super::robust::{self, Pair, RansacParams, Similarity};
+use super::sequential::{PairEstimator, Rejection};
+use super::small::Small;
+use crate::core::Detection;
 
 /// The references' settings; `min_side` and `border` are ours.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +41,14 @@ pub struct SparseFlowParams {
     pub border: f64,
 }
 
+impl SparseFlowParams {
+    /// The replicated border every pyramid level carries: a point is tracked while its window's
+    /// centre stays within `window / 2` px of the image, so its window reaches `window` px out.
+    fn pad(&self) -> usize {
+        self.window + 1
+    }
+}
+
 impl Default for SparseFlowParams {
     fn default() -> Self {
         Self {
@@ -59,48 +68,60 @@ impl Default for SparseFlowParams {
     }
 }
 
-/// A float image with the derivatives LK needs.
+/// A float image with a border of replicated pixels on every side (`pad`, enough for the LK
+/// window of any point the tracker samples), so that windows and filters read neighbours without
+/// clamping. Pixel `(x, y)` is at `(y + pad) * stride + x + pad` for `x` in `-pad..width + pad`.
 #[derive(Debug, Clone)]
 struct Level {
     width: usize,
     height: usize,
+    pad: usize,
+    stride: usize,
     data: Vec<f32>,
 }
 
 impl Level {
-    fn from_small(s: &Small) -> Self {
+    /// `interior` (row-major, `width * height`) with `pad` replicated pixels around it.
+    fn new(width: usize, height: usize, interior: &[f32], pad: usize) -> Self {
+        let stride = width + 2 * pad;
+        let mut data = Vec::with_capacity(stride * (height + 2 * pad));
+        for y in 0..height + 2 * pad {
+            let row = &interior[(y.saturating_sub(pad)).min(height - 1) * width..][..width];
+            data.extend(std::iter::repeat_n(row[0], pad));
+            data.extend_from_slice(row);
+            data.extend(std::iter::repeat_n(row[width - 1], pad));
+        }
         Self {
-            width: s.width,
-            height: s.height,
-            data: s.data.iter().map(|v| v / 255.0).collect(),
+            width,
+            height,
+            pad,
+            stride,
+            data,
         }
     }
 
+    fn from_small(s: &Small, pad: usize) -> Self {
+        let interior: Vec<f32> = s.data.iter().map(|v| v / 255.0).collect();
+        Self::new(s.width, s.height, &interior, pad)
+    }
+
+    /// Row `y` (in `-pad..height + pad`) from column `-pad`.
+    fn row(&self, y: isize) -> &[f32] {
+        let start = (y + self.pad as isize) as usize * self.stride;
+        &self.data[start..start + self.stride]
+    }
+
+    /// The pixel at `(x, y)`, clamped into the padded image (= the image's edge replicated).
     fn at(&self, x: isize, y: isize) -> f32 {
-        let x = x.clamp(0, self.width as isize - 1) as usize;
-        let y = y.clamp(0, self.height as isize - 1) as usize;
-        self.data[y * self.width + x]
-    }
-
-    /// A copy with a border of `pad` replicated pixels on every side and its row stride, so
-    /// the filters below read neighbours without clamping.
-    fn padded(&self, pad: usize) -> (Vec<f32>, usize) {
-        let stride = self.width + 2 * pad;
-        let mut out = Vec::with_capacity(stride * (self.height + 2 * pad));
-        for y in -(pad as isize)..(self.height + pad) as isize {
-            let row = y.clamp(0, self.height as isize - 1) as usize * self.width;
-            let first = self.data[row];
-            let last = self.data[row + self.width - 1];
-            out.extend(std::iter::repeat_n(first, pad));
-            out.extend_from_slice(&self.data[row..row + self.width]);
-            out.extend(std::iter::repeat_n(last, pad));
-        }
-        (out, stride)
+        let p = self.pad as isize;
+        let x = x.clamp(-p, (self.width + self.pad) as isize - 1);
+        let y = y.clamp(-p, (self.height + self.pad) as isize - 1);
+        self.row(y)[(x + p) as usize]
     }
 
     /// The `(2 half + 1)^2` bilinear samples of the window centred on `(x, y)` into `out`, row by
     /// row. All share one fractional offset, so the weights are computed once; a window inside
-    /// the image reads without clamping.
+    /// the padded image (every window the tracker asks for) reads without clamping.
     fn window(&self, x: f32, y: f32, half: isize, out: &mut Vec<f32>) {
         out.clear();
         let (x0, y0) = (x.floor(), y.floor());
@@ -112,30 +133,30 @@ impl Level {
             fx * fy,
         );
         let (xi, yi) = (x0 as isize, y0 as isize);
-        let inside = xi - half >= 0
-            && yi - half >= 0
-            && xi + half + 1 < self.width as isize
-            && yi + half + 1 < self.height as isize;
-        if inside && fx == 0.0 && fy == 0.0 {
-            // On the pixel grid (corners are found at whole pixels): the pixels themselves.
-            let (w, n) = (self.width, (2 * half + 1) as usize);
-            for row in 0..n {
-                let start = (yi - half + row as isize) as usize * w + (xi - half) as usize;
-                out.extend_from_slice(&self.data[start..start + n]);
+        let p = self.pad as isize;
+        let inside = xi - half >= -p
+            && yi - half >= -p
+            && xi + half + 1 < (self.width + self.pad) as isize
+            && yi + half + 1 < (self.height + self.pad) as isize;
+        let n = (2 * half + 1) as usize;
+        if inside {
+            let (s, col) = (self.stride, (xi - half + p) as usize);
+            let first = (yi - half + p) as usize * s + col;
+            if fx == 0.0 && fy == 0.0 {
+                // On the pixel grid (corners are found at whole pixels): the pixels themselves.
+                for row in 0..n {
+                    out.extend_from_slice(&self.data[first + row * s..][..n]);
+                }
+                return;
             }
-        } else if inside {
-            let (w, n) = (self.width, (2 * half + 1) as usize);
             out.resize(n * n, 0.0);
             for (row, dst) in out.chunks_exact_mut(n).enumerate() {
-                let start = (yi - half + row as isize) as usize * w + (xi - half) as usize;
+                let start = first + row * s;
                 // Two rows of n + 1 pixels: contiguous slices, so the loop vectorises.
-                let (a, b) = (
-                    &self.data[start..start + n],
-                    &self.data[start + 1..start + n + 1],
-                );
+                let (a, b) = (&self.data[start..][..n], &self.data[start + 1..][..n]);
                 let (c, d) = (
-                    &self.data[start + w..start + w + n],
-                    &self.data[start + w + 1..start + w + n + 1],
+                    &self.data[start + s..][..n],
+                    &self.data[start + s + 1..][..n],
                 );
                 for k in 0..n {
                     dst[k] = w00 * a[k] + w01 * b[k] + w10 * c[k] + w11 * d[k];
@@ -160,14 +181,13 @@ impl Level {
     /// pixel kept.
     fn down(&self) -> Self {
         let (w, h) = (self.width.div_ceil(2), self.height.div_ceil(2));
-        let (src, stride) = self.padded(2);
         let tap =
             |a: f32, b: f32, c: f32, d: f32, e: f32| (a + 4.0 * b + 6.0 * c + 4.0 * d + e) / 16.0;
-        // Horizontal pass on every (padded) row, then vertical on the kept rows.
+        // Horizontal pass on every row from -2 to height + 2, then vertical on the kept rows.
         let rows = self.height + 4;
         let mut horiz = vec![0f32; w * rows];
         for y in 0..rows {
-            let r = &src[y * stride..(y + 1) * stride];
+            let r = &self.row(y as isize - 2)[self.pad - 2..];
             for x in 0..w {
                 let c = 2 * x + 2;
                 horiz[y * w + x] = tap(r[c - 2], r[c - 1], r[c], r[c + 1], r[c + 2]);
@@ -181,25 +201,17 @@ impl Level {
                 data[y * w + x] = tap(v(c - 2), v(c - 1), v(c), v(c + 1), v(c + 2));
             }
         }
-        Level {
-            width: w,
-            height: h,
-            data,
-        }
+        Level::new(w, h, &data, self.pad)
     }
 
     /// Scharr derivatives (x, y), per pixel (OpenCV's LK uses Scharr's 3x3 kernels).
     fn derivatives(&self) -> (Level, Level) {
         let (w, h) = (self.width, self.height);
-        let (src, stride) = self.padded(1);
         let mut gx = vec![0f32; w * h];
         let mut gy = vec![0f32; w * h];
         for y in 0..h {
-            let (up, mid, down) = (
-                &src[y * stride..],
-                &src[(y + 1) * stride..],
-                &src[(y + 2) * stride..],
-            );
+            let at = |dy: isize| &self.row(y as isize + dy)[self.pad - 1..];
+            let (up, mid, down) = (at(-1), at(0), at(1));
             for x in 0..w {
                 let i = y * w + x;
                 gx[i] = (3.0 * (up[x + 2] - up[x])
@@ -212,12 +224,10 @@ impl Level {
                     / 32.0;
             }
         }
-        let like = |data| Level {
-            width: w,
-            height: h,
-            data,
-        };
-        (like(gx), like(gy))
+        (
+            Level::new(w, h, &gx, self.pad),
+            Level::new(w, h, &gy, self.pad),
+        )
     }
 }
 /// `buildOpticalFlowPyramid`: up to `levels` halvings, stopping before a level no larger than
@@ -246,17 +256,13 @@ fn corners(img: &Level, allowed: &[bool], p: &SparseFlowParams) -> Vec<(f32, f32
     // Sobel 3x3 derivatives, then the structure tensor summed over 3x3 blocks (border
     // replicated, as OpenCV's BORDER_REFLECT_101 differs only on the outermost pixel, which
     // the border mask excludes anyway).
-    let (src, stride) = img.padded(1);
     let (pw, ph) = (w + 2, h + 2);
     let mut dx2 = vec![0f32; pw * ph];
     let mut dy2 = vec![0f32; pw * ph];
     let mut dxy = vec![0f32; pw * ph];
     for y in 0..h {
-        let (up, mid, down) = (
-            &src[y * stride..],
-            &src[(y + 1) * stride..],
-            &src[(y + 2) * stride..],
-        );
+        let at = |dy: isize| &img.row(y as isize + dy)[img.pad - 1..];
+        let (up, mid, down) = (at(-1), at(0), at(1));
         for x in 0..w {
             let gx = up[x + 2] + 2.0 * mid[x + 2] + down[x + 2] - up[x] - 2.0 * mid[x] - down[x];
             let gy =
@@ -449,43 +455,56 @@ fn track(
         .collect()
 }
 
-/// What is kept of the previous frame.
+/// What is kept of a frame: its pyramid, the pyramid's derivatives, and its corners.
 #[derive(Debug, Clone)]
-struct Previous {
+pub struct Tracked {
     pyramid: Vec<Level>,
     derivatives: Vec<(Level, Level)>,
     corners: Vec<(f32, f32)>,
-    block: usize,
 }
 
-/// The `sparseOptFlow` estimator of one stream.
+/// BoT-SORT's `sparseOptFlow` between two frames; [`super::sequential::Sequential`] runs it
+/// over a stream.
 #[derive(Debug, Clone, Default)]
 pub struct SparseFlow {
     params: SparseFlowParams,
-    previous: Option<Previous>,
-    last_rejection: Option<Rejection>,
 }
 
 impl SparseFlow {
     pub fn new(params: SparseFlowParams) -> Self {
-        Self {
-            params,
-            ..Self::default()
+        Self { params }
+    }
+}
+
+impl PairEstimator for SparseFlow {
+    type Memory = Tracked;
+
+    fn working_size(&self) -> (f64, u32) {
+        (self.params.scale, self.params.min_side)
+    }
+
+    fn prepare(&self, small: Small, detections: &[Detection]) -> Tracked {
+        let allowed = small.feature_mask(self.params.border, detections);
+        let pyramid = pyramid(
+            Level::from_small(&small, self.params.pad()),
+            self.params.levels,
+            self.params.window,
+        );
+        Tracked {
+            corners: corners(&pyramid[0], &allowed, &self.params),
+            derivatives: pyramid.iter().map(Level::derivatives).collect(),
+            pyramid,
         }
     }
 
-    pub fn rejection(&self) -> Option<Rejection> {
-        self.last_rejection
-    }
-
-    fn estimate_from(&self, prev: &Previous, current: &[Level]) -> Result<Affine, Rejection> {
+    fn compare(&self, prev: &Tracked, curr: &Tracked) -> Result<Affine, Rejection> {
         if prev.corners.len() < 5 {
             return Err(Rejection::Textureless);
         }
         let tracked = track(
             &prev.pyramid,
             &prev.derivatives,
-            current,
+            &curr.pyramid,
             &prev.corners,
             &self.params,
         );
@@ -506,61 +525,18 @@ impl SparseFlow {
         if inliers.len() < 4 || 2 * inliers.len() < pairs.len() {
             return Err(Rejection::Inconsistent);
         }
-        robust::plausible(&m, current[0].width, current[0].height)?;
-        Ok(to_full_resolution(&m, prev.block))
-    }
-}
-
-impl MotionCompensator for SparseFlow {
-    fn estimate(&mut self, frame: Option<&Frame>, detections: &[Detection]) -> Option<Affine> {
-        let Some(frame) = frame else {
-            self.reset();
-            return None;
-        };
-        let small = Small::of(frame, self.params.scale, self.params.min_side);
-        let allowed = small.feature_mask(self.params.border, detections);
-        let pyr = pyramid(
-            Level::from_small(&small),
-            self.params.levels,
-            self.params.window,
-        );
-        let result = match self.previous.take() {
-            Some(prev)
-                if (prev.pyramid[0].width, prev.pyramid[0].height, prev.block)
-                    == (pyr[0].width, pyr[0].height, small.block) =>
-            {
-                self.estimate_from(&prev, &pyr)
-            }
-            _ => Err(Rejection::NoPrevious),
-        };
-        let corners = corners(&pyr[0], &allowed, &self.params);
-        self.previous = Some(Previous {
-            derivatives: pyr.iter().map(Level::derivatives).collect(),
-            pyramid: pyr,
-            corners,
-            block: small.block,
-        });
-        self.last_rejection = result.err();
-        result.ok()
-    }
-
-    fn reset(&mut self) {
-        self.previous = None;
-    }
-
-    fn needs_pixels(&self) -> bool {
-        true
-    }
-
-    fn last_rejection(&self) -> Option<&'static str> {
-        self.last_rejection.map(Rejection::name)
+        let level = &curr.pyramid[0];
+        robust::plausible(&m, level.width, level.height)?;
+        Ok(m)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::{BBox, Pixels};
+    use crate::core::{BBox, Frame, Pixels};
+    use crate::motion::MotionCompensator;
+    use crate::motion::sequential::Sequential;
     use crate::motion::test_scenes::{corner_error, scene_frame};
 
     #[test]
@@ -568,7 +544,7 @@ mod tests {
         for (shift, theta) in [((6.0, -4.0), 0.0), ((-11.5, 3.25), 0.01), ((0.0, 0.0), 0.0)] {
             let prev = scene_frame(3, 320, 256, (0.0, 0.0), 0.0);
             let curr = scene_frame(3, 320, 256, shift, theta);
-            let mut gmc = SparseFlow::new(SparseFlowParams::default());
+            let mut gmc = Sequential::new(SparseFlow::new(SparseFlowParams::default()));
             assert_eq!(gmc.estimate(Some(&prev), &[]), None);
             assert_eq!(gmc.rejection(), Some(Rejection::NoPrevious));
             let m = gmc.estimate(Some(&curr), &[]).expect("estimated");
@@ -583,7 +559,7 @@ mod tests {
     #[test]
     fn flat_frames_and_cuts_are_rejected_not_guessed() {
         let flat = Frame::new(0, 160, 128, Pixels::Gray8(vec![90; 160 * 128])).unwrap();
-        let mut gmc = SparseFlow::new(SparseFlowParams::default());
+        let mut gmc = Sequential::new(SparseFlow::new(SparseFlowParams::default()));
         gmc.estimate(Some(&flat), &[]);
         assert_eq!(gmc.estimate(Some(&flat), &[]), None);
         assert_eq!(gmc.rejection(), Some(Rejection::Textureless));
@@ -596,6 +572,50 @@ mod tests {
         assert!(gmc.rejection().is_some_and(|r| r != Rejection::NoPrevious));
     }
 
+    /// Windows read from the padded level equal bilinear samples of the image with clamped
+    /// coordinates (the edge replicated), inside, across the edge and far out.
+    #[test]
+    fn windows_replicate_the_edge() {
+        let (w, h) = (23, 17);
+        let interior: Vec<f32> = (0..w * h)
+            .map(|i| ((i * 37) % 101) as f32 / 100.0)
+            .collect();
+        let pixel = |x: isize, y: isize| {
+            interior[y.clamp(0, h as isize - 1) as usize * w + x.clamp(0, w as isize - 1) as usize]
+        };
+        let half = 5;
+        let level = Level::new(w, h, &interior, 2 * half as usize + 2);
+        let mut got = Vec::new();
+        for (x, y) in [
+            (11.0, 8.0),
+            (11.25, 8.5),
+            (0.5, 0.75),
+            (-4.5, 16.9),
+            (22.9, -3.2),
+            (-60.0, 40.5),
+        ] {
+            level.window(x, y, half, &mut got);
+            let (x0, y0) = (f32::floor(x), f32::floor(y));
+            let (fx, fy) = (x - x0, y - y0);
+            let mut want = Vec::new();
+            for dy in -half..=half {
+                for dx in -half..=half {
+                    let (px, py) = (x0 as isize + dx, y0 as isize + dy);
+                    want.push(
+                        (1.0 - fx) * (1.0 - fy) * pixel(px, py)
+                            + fx * (1.0 - fy) * pixel(px + 1, py)
+                            + (1.0 - fx) * fy * pixel(px, py + 1)
+                            + fx * fy * pixel(px + 1, py + 1),
+                    );
+                }
+            }
+            assert_eq!(got.len(), want.len());
+            for (g, e) in got.iter().zip(&want) {
+                assert!((g - e).abs() < 1e-6, "({x}, {y}): {g} vs {e}");
+            }
+        }
+    }
+
     #[test]
     fn corners_are_not_taken_on_detections_or_the_border() {
         let frame = scene_frame(5, 320, 256, (0.0, 0.0), 0.0);
@@ -604,7 +624,7 @@ mod tests {
         assert_eq!(small.block, 2, "320x256 is worked at 160x128");
         let det = Detection::new(BBox::from_xywh(100.0, 60.0, 41.0, 30.0), 0.9, 0);
         let allowed = small.feature_mask(gmc.params.border, &[det]);
-        let level = Level::from_small(&small);
+        let level = Level::from_small(&small, gmc.params.pad());
         let found = corners(&level, &allowed, &gmc.params);
         assert!(found.len() > 20, "{} corners", found.len());
         for &(x, y) in &found {
