@@ -1,5 +1,6 @@
 //! The command line: one module per subcommand, all on the same library pipeline.
 
+pub mod deblur;
 pub mod demo;
 pub mod detect;
 pub mod eval;
@@ -41,6 +42,8 @@ pub enum Command {
     SimulateDetections(simulate::SimulateArgs),
     /// Estimate the camera motion between two images (the pipeline's `gmc_method`).
     Gmc(gmc::GmcArgs),
+    /// Restore one image blurred by a known camera motion (the pipeline's Richardson-Lucy).
+    Deblur(deblur::DeblurArgs),
     /// Run the whole pipeline on a generated clip and score it.
     Demo(demo::DemoArgs),
     /// Adaptive input resolution (SOAR): collect the offline data its policies learn from.
@@ -78,6 +81,7 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Eval(args) => eval::run(args),
         Command::SimulateDetections(args) => simulate::run(&args),
         Command::Gmc(args) => gmc::run(&args),
+        Command::Deblur(args) => deblur::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Soar(args) => soar::run(&args),
         #[cfg(feature = "server")]
