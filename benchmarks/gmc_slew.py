@@ -10,6 +10,7 @@ camera moves (ECC's or sparseOptFlow's shift > 2 px: the pan/tilt unit slewing).
 detections, are the "next box", so the detector's misses do not blur the figure.
 
     python3 benchmarks/gmc_slew.py [--split val] [--out benchmarks/results/gmc-slew-val.json]
+        [--methods orb,orb_adalam] [--bin path/to/another/uavtrack] [--every 4]   (A/B of two builds)
 """
 import argparse
 import json
@@ -42,8 +43,8 @@ def warp_box(m, b):
     return [nx - w / 2, ny - h / 2, w, h]
 
 
-def estimates(video, method):
-    out = subprocess.run([str(BIN), "gmc", "--method", method, "--video", str(video)],
+def estimates(binary, video, method):
+    out = subprocess.run([str(binary), "gmc", "--method", method, "--video", str(video)],
                          check=True, capture_output=True, text=True).stdout
     return [json.loads(line) for line in out.splitlines()]
 
@@ -53,21 +54,28 @@ def main():
     ap.add_argument("--shared", default=os.environ.get("UAVTRACK_SHARED", str(ROOT.parent / "shared")))
     ap.add_argument("--split", default="val")
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--methods", default=",".join(METHODS),
+                    help="methods to score (ecc and sparseOptFlow always run: they find the moving frames)")
+    ap.add_argument("--every", type=int, default=1, help="every k-th video of the split only")
+    ap.add_argument("--bin", type=Path, help="another uavtrack binary (default: this tree's release build)")
     a = ap.parse_args()
-    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    if a.bin is None:
+        subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    binary = a.bin or BIN
+    methods = [m for m in METHODS if m in a.methods.split(",") or m in MOVING_BY]
     root = Path(a.shared) / "data" / "ir-drone" / a.split
-    rows = {k: {"all": [], "moving": []} for k in ["none", *METHODS]}
-    ms = {m: [] for m in METHODS}
-    rejected = {m: 0 for m in METHODS}
+    rows = {k: {"all": [], "moving": []} for k in ["none", *methods]}
+    ms = {m: [] for m in methods}
+    rejected = {m: 0 for m in methods}
     frames_moving = frames_total = 0
-    for label in sorted(root.glob("*.json")):
+    for label in sorted(root.glob("*.json"))[::a.every]:
         objects = json.loads(label.read_text())["objects"]
-        est = {m: estimates(label.with_suffix(".mp4"), m) for m in METHODS}
-        for m in METHODS:
+        est = {m: estimates(binary, label.with_suffix(".mp4"), m) for m in methods}
+        for m in methods:
             ms[m] += [e["ms"] for e in est[m][1:]]
             rejected[m] += sum(e["warp"] is None for e in est[m][1:])
-        for t in range(1, min(len(objects), *(len(est[m]) for m in METHODS))):
-            warps = {m: est[m][t]["warp"] for m in METHODS}
+        for t in range(1, min(len(objects), *(len(est[m]) for m in methods))):
+            warps = {m: est[m][t]["warp"] for m in methods}
             # The frames the camera moves are found by the two dense estimators, which agree to
             # 0.01 px with OpenCV on real pairs; the feature-matching ones are only scored.
             shifts = [abs(w[0][2]) + abs(w[1][2]) if w else 0.0

@@ -51,30 +51,35 @@ impl Default for AdalamParams {
 }
 
 /// The a-contrario support of one hypothesis: its inliers' count past the sample, its
-/// confidence, and the residual radius that bounds them.
+/// confidence, and the squared residual radius that bounds them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Support {
     evidence: usize,
     confidence: f64,
-    radius: f64,
+    radius_sq: f64,
 }
 
-fn support(residuals: &mut [f64], p: &AdalamParams) -> Option<Support> {
-    let n = residuals.len() as f64;
-    residuals.sort_by(f64::total_cmp);
+/// `squared`: the squared residuals (the a-contrario test compares areas, so no root is taken).
+fn support(squared: &mut [f64], p: &AdalamParams) -> Option<Support> {
+    let n = squared.len() as f64;
+    squared.sort_by(f64::total_cmp);
     let mut best = None;
-    for (k, &r) in residuals.iter().enumerate() {
+    for (k, &r2) in squared.iter().enumerate() {
         let evidence = (k + 1).saturating_sub(3);
-        let area = (r * r).max(f64::EPSILON);
+        let area = r2.max(f64::EPSILON);
         if evidence >= p.min_inliers && evidence as f64 >= p.min_confidence * n * area {
             best = Some(Support {
                 evidence,
                 confidence: evidence as f64 / (n * area),
-                radius: r,
+                radius_sq: r2,
             });
         }
     }
     best
+}
+
+fn distance_sq(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)
 }
 
 /// The matches some locally consistent neighbourhood explains, in `matches`' order.
@@ -101,7 +106,7 @@ pub fn filter(
         .iter()
         .map(|m| curr[m.curr].angle - prev[m.prev].angle)
         .collect();
-    let near = |a: (f64, f64), b: (f64, f64), r: f64| (a.0 - b.0).hypot(a.1 - b.1) < r;
+    let near = |a: (f64, f64), b: (f64, f64), r: f64| distance_sq(a, b) < r * r;
     let candidates: Vec<usize> = (0..matches.len())
         .filter(|&i| matches[i].mutual && ratio(&matches[i]) < p.seed_ratio)
         .collect();
@@ -145,10 +150,11 @@ pub fn filter(
         let seed_at = members.iter().position(|&j| j == s).unwrap_or(0);
         let score = |m: &super::Affine, residuals: &mut Vec<f64>| {
             residuals.clear();
-            residuals.extend(local.iter().map(|&(a, b)| {
-                let (x, y) = robust::apply(m, a);
-                (x - b.0).hypot(y - b.1)
-            }));
+            residuals.extend(
+                local
+                    .iter()
+                    .map(|&(a, b)| distance_sq(robust::apply(m, a), b)),
+            );
             support(residuals, p)
         };
         let mut best: Option<(super::Affine, Support)> = None;
@@ -174,15 +180,12 @@ pub fn filter(
             continue;
         };
         // Refit on the inliers and score again (AdaLAM's `refit`).
-        let inliers_of = |m: &super::Affine, r: f64| -> Vec<usize> {
+        let inliers_of = |m: &super::Affine, r2: f64| -> Vec<usize> {
             (0..local.len())
-                .filter(|&i| {
-                    let (x, y) = robust::apply(m, local[i].0);
-                    (x - local[i].1.0).hypot(y - local[i].1.1) <= r
-                })
+                .filter(|&i| distance_sq(robust::apply(m, local[i].0), local[i].1) <= r2)
                 .collect()
         };
-        let on: Vec<Pair> = inliers_of(&m, sup.radius)
+        let on: Vec<Pair> = inliers_of(&m, sup.radius_sq)
             .iter()
             .map(|&i| local[i])
             .collect();
@@ -192,11 +195,11 @@ pub fn filter(
             Some((r, s)) if s.evidence >= sup.evidence => (r, s),
             _ => (m, sup),
         };
-        let count = inliers_of(&m, sup.radius).len() as f64;
+        let count = inliers_of(&m, sup.radius_sq).len() as f64;
         if sup.confidence >= p.min_confidence
             && count * (1.0 - 1.0 / sup.confidence) >= p.min_inliers as f64
         {
-            for i in inliers_of(&m, sup.radius) {
+            for i in inliers_of(&m, sup.radius_sq) {
                 kept[members[i]] = true;
             }
         }

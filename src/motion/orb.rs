@@ -193,34 +193,7 @@ pub fn features(s: &Small, allowed: &[bool], p: &OrbParams) -> Vec<Feature> {
     if w <= 2 * MARGIN || h <= 2 * MARGIN {
         return Vec::new();
     }
-    let mut score = vec![0f32; w * h];
-    for y in MARGIN..h - MARGIN {
-        for x in MARGIN..w - MARGIN {
-            let i = y * w + x;
-            if allowed[i] {
-                score[i] = fast_score(&s.data, w, i, p.fast_threshold).unwrap_or(0.0);
-            }
-        }
-    }
-    let mut corners: Vec<(f32, usize)> = Vec::new();
-    for y in MARGIN..h - MARGIN {
-        for x in MARGIN..w - MARGIN {
-            let i = y * w + x;
-            let v = score[i];
-            // 3x3 non-maximum suppression; ties go to the first in raster order.
-            let is_max = v > 0.0
-                && (-1..=1).all(|dy: isize| {
-                    (-1..=1).all(|dx: isize| {
-                        let j = (i as isize + dy * w as isize + dx) as usize;
-                        j == i || score[j] < v || (score[j] == v && j > i)
-                    })
-                });
-            if is_max {
-                corners.push((v, i));
-            }
-        }
-    }
-    corners.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let (score, mut corners) = fast_corners(s, allowed, p.fast_threshold);
     corners.truncate(p.max_features);
     let blurred = smooth(s);
     corners
@@ -248,6 +221,41 @@ pub fn features(s: &Small, allowed: &[bool], p: &OrbParams) -> Vec<Feature> {
         .collect()
 }
 
+/// FAST-9 scores at `threshold` (0 where not a corner) and the corners left by a 3x3
+/// non-maximum suppression, strongest first.
+fn fast_corners(s: &Small, allowed: &[bool], threshold: f32) -> (Vec<f32>, Vec<(f32, usize)>) {
+    let (w, h) = (s.width, s.height);
+    let mut score = vec![0f32; w * h];
+    for y in MARGIN..h - MARGIN {
+        for x in MARGIN..w - MARGIN {
+            let i = y * w + x;
+            if allowed[i] {
+                score[i] = fast_score(&s.data, w, i, threshold).unwrap_or(0.0);
+            }
+        }
+    }
+    let mut corners: Vec<(f32, usize)> = Vec::new();
+    for y in MARGIN..h - MARGIN {
+        for x in MARGIN..w - MARGIN {
+            let i = y * w + x;
+            let v = score[i];
+            // 3x3 non-maximum suppression; ties go to the first in raster order.
+            let is_max = v > 0.0
+                && (-1..=1).all(|dy: isize| {
+                    (-1..=1).all(|dx: isize| {
+                        let j = (i as isize + dy * w as isize + dx) as usize;
+                        j == i || score[j] < v || (score[j] == v && j > i)
+                    })
+                });
+            if is_max {
+                corners.push((v, i));
+            }
+        }
+    }
+    corners.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    (score, corners)
+}
+
 /// The angle of the intensity centroid of the radius-15 disc around (x, y).
 fn orientation(s: &Small, x: i32, y: i32) -> f32 {
     let (mut m10, mut m01) = (0f32, 0f32);
@@ -266,9 +274,12 @@ fn orientation(s: &Small, x: i32, y: i32) -> f32 {
 /// The 256 steered BRIEF tests at (x, y), rotated by `angle`.
 fn describe(blurred: &[f32], stride: usize, x: i32, y: i32, angle: f32) -> [u64; 4] {
     let (sin, cos) = angle.sin_cos();
+    // Test points lie within TEST_RADIUS < 16 of the corner: rounding half up by truncating
+    // after a shift of 16.5 is one instruction, where `f32::round` is a library call.
+    let round = |v: f32| (v + 16.5) as i32 - 16;
     let at = |(u, v): (f32, f32)| {
-        let rx = (cos * u - sin * v).round() as i32;
-        let ry = (sin * u + cos * v).round() as i32;
+        let rx = round(cos * u - sin * v);
+        let ry = round(sin * u + cos * v);
         blurred[(y + ry) as usize * stride + (x + rx) as usize]
     };
     let mut out = [0u64; 4];
