@@ -1,7 +1,9 @@
 //! The service's frame decoding (`server::decode::decode`, what `POST /v1/streams/{id}/frames`
 //! runs on every JPEG/PNG/raw body) on a real 320x256 thermal frame: frame 1 of
 //! `val/IR_DRONE_054.mp4` of the shared data, as grey JPEG (ffmpeg `-q:v 3`, as
-//! benchmarks/service_bench.sh posts it), grey PNG and raw gray8.
+//! benchmarks/service_bench.sh posts it), grey PNG and raw gray8; and a video source's
+//! `pixel_format = "auto"` frame (planar YCbCr 4:4:4 from ffmpeg into `Pixels::from_ycbcr`), grey
+//! and colour, at 640x512.
 //!
 //!     cargo bench --bench frame_decode
 
@@ -10,6 +12,7 @@ use std::process::Command;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use uavtrack::config::VideoPixelFormat;
+use uavtrack::core::Pixels;
 use uavtrack::server::decode::{self, FrameDesc, FrameFormat, FrameLimits};
 
 /// Frame 1 of the video through ffmpeg in `codec` (`mjpeg`, `png`, `rawvideo`).
@@ -71,5 +74,24 @@ fn bench_decode(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_decode);
+fn bench_ycbcr(c: &mut Criterion) {
+    let n = 640 * 512;
+    // A thermal video's frame: flat chroma. A colour frame: every pixel's chroma off neutral.
+    let luma: Vec<u8> = (0..n).map(|i| (i % 251) as u8).collect();
+    let grey = [luma.clone(), vec![128; 2 * n]].concat();
+    let colour = [luma, vec![90; n], vec![170; n]].concat();
+    let mut g = c.benchmark_group("ycbcr_640x512");
+    for (name, planes) in [("grey", grey), ("colour", colour)] {
+        g.bench_function(name, |b| {
+            b.iter_batched(
+                || planes.clone(),
+                |p| Pixels::from_ycbcr(black_box(p)),
+                criterion::BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_decode, bench_ycbcr);
 criterion_main!(benches);

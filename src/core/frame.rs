@@ -46,7 +46,14 @@ impl Pixels {
         let n = planes.len() / 3;
         let (y, chroma) = planes.split_at(n);
         let (cb, cr) = chroma.split_at(n);
-        if chroma.iter().all(|c| c.abs_diff(128) <= 1) {
+        // Within 1 of 128 = 127..=129; checked in blocks without a per-byte exit, so that it
+        // vectorises (a thermal video's frames are all checked to the end).
+        let neutral = |block: &[u8]| {
+            block
+                .iter()
+                .fold(true, |ok, c| ok & (c.wrapping_sub(127) <= 2))
+        };
+        if chroma.chunks(256).all(neutral) {
             planes.truncate(n);
             return Self::Gray8(planes);
         }
@@ -382,6 +389,18 @@ mod tests {
             rgb.iter().zip(want).all(|(a, b)| a.abs_diff(b) <= 2),
             "{rgb:?}"
         );
+        // A frame larger than the check's blocks: one chroma value 2 off neutral anywhere (first,
+        // last, in the middle of a block) makes it colour; 1 off everywhere keeps it grey.
+        let n = 1000;
+        let near: Vec<u8> = (0..2 * n).map(|i| [127, 128, 129][i % 3]).collect();
+        let grey = [vec![77; n], near.clone()].concat();
+        assert_eq!(Pixels::from_ycbcr(grey), Pixels::Gray8(vec![77; n]));
+        for (at, value) in [(0, 126), (2 * n - 1, 130), (700, 0), (1300, 255)] {
+            let mut chroma = near.clone();
+            chroma[at] = value;
+            let planes = [vec![77; n], chroma].concat();
+            assert!(Pixels::from_ycbcr(planes).is_colour(), "{value} at {at}");
+        }
     }
 
     #[test]
